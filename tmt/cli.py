@@ -14,6 +14,7 @@ _COMMAND_MODULES = (
     "tmt.materials.cli",
     "tmt.data.cli",
     "tmt.bench.cli",
+    "tmt.demo",
 )
 
 

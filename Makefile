@@ -1,0 +1,41 @@
+# One command each: `make demo` runs the main job on the bundled sample, `make test` runs the tests.
+SHELL := /bin/bash
+VENV ?= .venv
+PY := $(VENV)/bin/python
+export PYOPENGL_PLATFORM := egl
+export TMT_CACHE_DIR ?= $(CURDIR)/.cache/tmt
+
+.PHONY: help setup setup-train demo test lint bench clean
+
+help:  ## list the targets
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  %-12s %s\n", $$1, $$2}'
+
+$(VENV)/.installed: requirements.lock pyproject.toml package.json scripts/setup-system.sh
+	scripts/setup-system.sh
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -r requirements.lock
+	$(PY) -m pip install -q --no-deps --no-build-isolation -e .
+	npm ci --no-audit --no-fund --silent
+	touch $@
+
+setup: $(VENV)/.installed  ## install system packages, the venv (from the lock file) and npm tools
+
+setup-train: setup  ## add the training group (torch CPU wheel, onnx)
+	$(PY) -m pip install -q -r requirements-train.lock
+
+demo: setup  ## run the main job on the bundled sample
+	$(VENV)/bin/tmt demo --out out/demo
+
+test: setup  ## run the test suite
+	$(PY) -m pytest -q
+
+lint:  ## ruff on the package and tests
+	$(VENV)/bin/ruff check tmt services api worker export tests
+
+bench: setup  ## world benchmarks: shapes/s, renders/s (JSON under out/bench/)
+	$(VENV)/bin/tmt bench shapes
+	$(VENV)/bin/tmt bench render
+
+clean:  ## remove build outputs and caches (not the venv)
+	rm -rf out .cache .pytest_cache

@@ -1,0 +1,31 @@
+"""Shared test set-up: offscreen EGL rendering and a material cache that persists between runs."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import json
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+REPO = Path(__file__).resolve().parents[1]
+os.environ.setdefault("TMT_CACHE_DIR", str(REPO / ".cache" / "tmt"))
+
+
+def validate_gltf(path: Path) -> dict:
+    """Run the Khronos glTF-Validator on ``path``; returns its summary for the file."""
+    proc = subprocess.run(
+        ["node", str(REPO / "tools" / "validate_gltf.mjs"), str(path)], capture_output=True, text=True, timeout=120
+    )
+    if not proc.stdout.strip():
+        raise AssertionError(f"glTF-Validator produced no report: {proc.stderr}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="session")
+def library():
+    from tmt.materials import load_library
+
+    return load_library()

@@ -1,0 +1,74 @@
+"""Renders: pixel-exact label maps with exactly the visible parts, mask/depth agreement, mirroring."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from tmt.render.camera import Camera
+from tmt.render.lights import RIGS, sample_rig
+from tmt.render.renderer import RenderPart, ShapeRenderer
+
+
+def _box(extents, centre) -> trimesh.Trimesh:
+    mesh = trimesh.creation.box(extents)
+    mesh.apply_translation(centre)
+    return mesh
+
+
+@pytest.fixture(scope="module")
+def renderer():
+    with ShapeRenderer(128) as r:
+        yield r
+
+
+def test_label_render_holds_exactly_the_visible_labels(renderer):
+    parts = [
+        RenderPart("front", 5, _box((0.6, 0.6, 0.1), (0, 0.3, 0.3))),
+        RenderPart("hidden", 9, _box((0.2, 0.2, 0.05), (0, 0.3, 0.0))),  # behind the front panel
+        RenderPart("side", 12, _box((0.1, 0.8, 0.1), (0.6, 0.4, 0.3))),
+    ]
+    renderer.set_shape(parts)
+    labels = renderer.render_labels(Camera(0.0, 0.0, 3.0, 40.0, (0.2, 0.3, 0.0)))
+    assert set(np.unique(labels).tolist()) == {0, 5, 12}
+    # From above and behind, the hidden part shows.
+    labels_back = renderer.render_labels(Camera(180.0, 30.0, 3.0, 40.0, (0.2, 0.3, 0.0)))
+    assert 9 in np.unique(labels_back)
+
+
+def test_label_render_is_pixel_exact_and_matches_depth(renderer):
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.3)
+    sphere.apply_translation((0, 0.3, 0))
+    renderer.set_shape([RenderPart("ball", 3, sphere), RenderPart("base", 4, _box((0.8, 0.05, 0.8), (0, 0.0, 0)))])
+    camera = Camera(25.0, 20.0, 2.2, 45.0, (0, 0.2, 0))
+    view = renderer.render_view(camera, sample_rig(np.random.default_rng(1), "studio"))
+    assert set(np.unique(view.labels).tolist()) == {0, 3, 4}  # no blended in-between values
+    covered = view.depth > 0
+    assert (covered == view.mask).mean() > 0.995
+    assert view.color.shape == (128, 128, 4) and view.color.dtype == np.uint8
+    assert (view.color[..., 3][view.mask] > 0).all()
+    assert view.color[..., 3][~covered].max() < 255  # background stays transparent (edges may blend)
+    near, far = view.depth[covered].min(), view.depth[covered].max()
+    assert 1.2 < near < far < 3.5  # metres, around the camera distance
+
+
+def test_mirrored_pose_mirrors_a_symmetric_scene(renderer):
+    parts = [
+        RenderPart("left", 7, _box((0.2, 0.6, 0.2), (-0.3, 0.3, 0))),
+        RenderPart("right", 8, _box((0.2, 0.6, 0.2), (0.3, 0.3, 0))),
+    ]
+    renderer.set_shape(parts)
+    camera = Camera(35.0, 15.0, 2.5, 40.0, (0, 0.3, 0))
+    a = renderer.render_labels(camera)
+    b = renderer.render_labels(camera.mirrored())
+    swapped = np.select([b == 7, b == 8], [8, 7], 0)[:, ::-1]
+    assert (a == swapped).mean() > 0.995
+
+
+@pytest.mark.parametrize("rig", RIGS)
+def test_every_light_rig_lights_the_object(renderer, rig):
+    renderer.set_shape([RenderPart("box", 1, _box((0.5, 0.5, 0.5), (0, 0.25, 0)))])
+    color, _ = renderer.render_color(Camera(30.0, 20.0, 2.0, 45.0, (0, 0.25, 0)), sample_rig(np.random.default_rng(3), rig))
+    lit = color[..., :3][color[..., 3] == 255].mean()
+    assert 30 < lit < 250

@@ -1,0 +1,114 @@
+"""``tmt bench``: commands that measure and print figures, and write them as JSON."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from tmt.labels import CATEGORIES
+
+
+def _write(path: str, figures: dict) -> None:
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text(json.dumps(figures, indent=2))
+    print(f"wrote {target}")
+
+
+def _percentiles(samples: list[float]) -> dict:
+    arr = np.asarray(samples) * 1000.0
+    return {"p50_ms": round(float(np.median(arr)), 2), "p95_ms": round(float(np.percentile(arr, 95)), 2)}
+
+
+def _bench_shapes(args: argparse.Namespace) -> int:
+    from tmt.shapes import generate_shape, write_glb
+
+    figures: dict = {"count_per_category": args.count}
+    for category in CATEGORIES:
+        faces, started = [], time.perf_counter()
+        for k in range(args.count):
+            shape = generate_shape(category, seed=1000 + k)
+            write_glb(shape, Path(args.tmp) / f"bench_{category}.glb")
+            faces.append(shape.face_count())
+        elapsed = time.perf_counter() - started
+        figures[category] = {
+            "shapes_per_second": round(args.count / elapsed, 2),
+            "mean_faces": int(np.mean(faces)),
+        }
+        print(f"{category:6s} {args.count / elapsed:7.2f} shapes/s (generate + write GLB), mean {np.mean(faces):.0f} faces")
+    _write(args.json, figures)
+    return 0
+
+
+def _bench_render(args: argparse.Namespace) -> int:
+    from tmt.data.assign import assign_materials
+    from tmt.labels import vocabulary
+    from tmt.materials import load_library
+    from tmt.render.camera import sample_camera
+    from tmt.render.lights import sample_rig
+    from tmt.render.renderer import RenderPart, ShapeRenderer
+    from tmt.shapes import generate_shape
+
+    library = load_library()
+    rng = np.random.default_rng(0)
+    figures: dict = {"views": args.views}
+    for size in args.sizes:
+        started = time.perf_counter()
+        renderer = ShapeRenderer(size, library)
+        create_s = time.perf_counter() - started
+        per_size: dict = {"create_renderer_ms": round(create_s * 1000, 1)}
+        for category in CATEGORIES:
+            shape = generate_shape(category, seed=7)
+            vocab = vocabulary(category)
+            mats = assign_materials(category, [p.label for p in shape.parts], library, rng)
+            t0 = time.perf_counter()
+            renderer.set_shape([RenderPart(p.name, vocab.id_of(p.label), p.mesh, m) for p, m in zip(shape.parts, mats)])
+            cameras = [sample_camera(rng, shape.bounds()) for _ in range(args.views)]
+            rig = sample_rig(rng, "studio")
+            renderer.render_view(cameras[0], rig)  # first render compiles shaders and uploads textures
+            setup_s = time.perf_counter() - t0
+            color_t, label_t = [], []
+            for cam in cameras:
+                t = time.perf_counter()
+                renderer.render_color(cam, rig)
+                color_t.append(time.perf_counter() - t)
+                t = time.perf_counter()
+                renderer.render_labels(cam)
+                label_t.append(time.perf_counter() - t)
+            total = sum(color_t) + sum(label_t)
+            per_size[category] = {
+                "faces": shape.face_count(),
+                "parts": len(shape.parts),
+                "setup_ms": round(setup_s * 1000, 1),
+                "color": _percentiles(color_t),
+                "labels": _percentiles(label_t),
+                "views_per_second": round(len(cameras) / total, 2),
+            }
+            print(
+                f"{size}px {category:6s} {shape.face_count():6d} faces: colour p50 {per_size[category]['color']['p50_ms']} ms,"
+                f" labels p50 {per_size[category]['labels']['p50_ms']} ms, {per_size[category]['views_per_second']} views/s"
+                f" (colour + labels), scene setup {setup_s * 1000:.0f} ms"
+            )
+        renderer.close()
+        figures[str(size)] = per_size
+    _write(args.json, figures)
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    bench = subparsers.add_parser("bench", help="benchmarks that print figures and write JSON")
+    sub = bench.add_subparsers(dest="bench_command", metavar="SUBCOMMAND", required=True)
+    shapes = sub.add_parser("shapes", help="shapes generated and written per second")
+    shapes.add_argument("--count", type=int, default=20)
+    shapes.add_argument("--tmp", default="/tmp")
+    shapes.add_argument("--json", default="out/bench/shapes.json")
+    shapes.set_defaults(func=_bench_shapes)
+    render = sub.add_parser("render", help="renders per second (PBR colour + label map)")
+    render.add_argument("--views", type=int, default=20)
+    render.add_argument("--sizes", type=int, nargs="+", default=[256, 512])
+    render.add_argument("--json", default="out/bench/render.json")
+    render.set_defaults(func=_bench_render)

@@ -1,0 +1,100 @@
+"""Material assignment for training shapes, after the paper's grouping prior.
+
+Parts usually made of one material share it (all legs, the frame, the seat and back
+cushions), and each group's material category follows furniture priors (wood or metal
+legs, fabric or leather cushions), so renders look like real furniture, not confetti.
+The paper derived its groups from ShapeNet's material segmentation; we state them as
+keyword rules over the PartNet leaf names.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# (group, keywords in the leaf label path). First match wins, so specific rules go first.
+_GROUP_RULES: dict[str, tuple[tuple[str, tuple[str, ...]], ...]] = {
+    "chair": (
+        ("hardware", ("wheel", "caster", "knob", "lever", "mechanical_control")),
+        ("upholstery", ("seat_single_surface", "back_single_surface", "arm_sofa_style", "headrest", "footrest/chair_seat")),
+        ("slats", ("back_surface_vertical_bar", "back_surface_horizontal_bar", "seat_surface_bar")),
+        ("frame", ("",)),
+    ),
+    "table": (
+        ("hardware", ("handle", "caster", "wheel", "ping_pong_net", "pool_ball")),
+        ("top", ("tabletop_surface", "board", "glass", "tabletop_dropleaf", "bench")),
+        ("cabinet", ("drawer", "panel", "shelf", "cabinet_door", "keyboard_tray")),
+        ("frame", ("",)),
+    ),
+    "bed": (
+        ("mattress", ("mattress",)),
+        ("pillow", ("pillow",)),
+        ("blanket", ("blanket",)),
+        ("headboard", ("headboard",)),
+        ("frame", ("",)),
+    ),
+}
+
+# Probability of each material category per group: leather, fabric, wood, metal, plastic.
+_CATEGORY_PRIORS: dict[str, dict[str, tuple[float, float, float, float, float]]] = {
+    "chair": {
+        "hardware": (0.0, 0.0, 0.0, 0.4, 0.6),
+        "upholstery": (0.3, 0.5, 0.1, 0.0, 0.1),
+        "slats": (0.0, 0.0, 0.7, 0.15, 0.15),
+        "frame": (0.0, 0.0, 0.55, 0.35, 0.1),
+    },
+    "table": {
+        "hardware": (0.0, 0.0, 0.0, 0.7, 0.3),
+        "top": (0.0, 0.0, 0.7, 0.1, 0.2),
+        "cabinet": (0.0, 0.0, 0.8, 0.1, 0.1),
+        "frame": (0.0, 0.0, 0.55, 0.4, 0.05),
+    },
+    "bed": {
+        "mattress": (0.0, 1.0, 0.0, 0.0, 0.0),
+        "pillow": (0.05, 0.95, 0.0, 0.0, 0.0),
+        "blanket": (0.0, 1.0, 0.0, 0.0, 0.0),
+        "headboard": (0.2, 0.3, 0.5, 0.0, 0.0),
+        "frame": (0.03, 0.02, 0.7, 0.2, 0.05),
+    },
+}
+
+# Groups that often share one material with another group (slats with the frame, a
+# table's base with its top): (group, joins, probability).
+_MERGES: dict[str, tuple[tuple[str, str, float], ...]] = {
+    "chair": (("slats", "frame", 0.6),),
+    "table": (("frame", "top", 0.45), ("cabinet", "top", 0.6)),
+    "bed": (("headboard", "frame", 0.5),),
+}
+
+MATERIAL_CATEGORIES = ("leather", "fabric", "wood", "metal", "plastic")
+
+
+def material_group(category: str, label: str) -> str:
+    """The material group of a label path (``frame`` when nothing more specific matches)."""
+    for group, keywords in _GROUP_RULES[category]:
+        if any(k in label for k in keywords):
+            return group
+    return "frame"
+
+
+def assign_materials(category: str, labels: list[str], library, rng: np.random.Generator) -> list[int]:
+    """A material id for each part label, shared within groups and drawn by the priors.
+
+    ``library`` needs ``by_category(name) -> list of specs with .id``.
+    """
+    groups = [material_group(category, lab) for lab in labels]
+    present = sorted(set(groups))
+    joined = {g: g for g in present}
+    for group, target, p in _MERGES[category]:
+        if group in joined and target in joined and rng.random() < p:
+            joined[group] = target
+    chosen: dict[str, int] = {}
+    for group in present:
+        root = joined[group]
+        if root in chosen:
+            chosen[group] = chosen[root]
+            continue
+        probs = np.asarray(_CATEGORY_PRIORS[category][root])
+        mat_category = MATERIAL_CATEGORIES[int(rng.choice(len(probs), p=probs / probs.sum()))]
+        specs = library.by_category(mat_category)
+        chosen[root] = chosen[group] = int(specs[int(rng.integers(len(specs)))].id)
+    return [chosen[g] for g in groups]

@@ -1,0 +1,38 @@
+"""``tmt data``: build the synthetic training and test renders."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from tmt.labels import CATEGORIES
+
+
+def _build(args: argparse.Namespace) -> int:
+    from tmt.data.build import BuildConfig, build_dataset, print_progress
+
+    config = BuildConfig(args.category, args.shapes, args.views, args.seed, args.size, args.test_every)
+    summary = build_dataset(config, args.out, progress=print_progress)
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    data = subparsers.add_parser("data", help="build synthetic training data (renders, labels, depth, cameras)")
+    sub = data.add_subparsers(dest="data_command", metavar="SUBCOMMAND", required=True)
+    build = sub.add_parser("build", help="render generated shapes with grouped materials from sampled cameras")
+    build.add_argument("--category", choices=CATEGORIES, required=True)
+    build.add_argument("--shapes", type=_positive, required=True, help="number of shapes")
+    build.add_argument("--views", type=_positive, default=5, help="views per shape")
+    build.add_argument("--seed", type=int, default=0)
+    build.add_argument("--size", type=_positive, default=256, help="render size in pixels")
+    build.add_argument("--test-every", type=_positive, default=10, help="every n-th shape is held out for testing")
+    build.add_argument("--out", required=True, help="output directory (re-running resumes it)")
+    build.set_defaults(func=_build)

@@ -1,0 +1,157 @@
+"""Offscreen renders of a part-segmented shape: PBR colour, pixel-exact part labels, depth, mask.
+
+One ``ShapeRenderer`` holds one OpenGL context; create it once per process (in a Celery
+worker, after the fork) and reuse it: context creation and the first shader compile cost
+hundreds of milliseconds, a render tens.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from tmt.render.camera import Camera
+from tmt.render.gl import pyrender
+from tmt.render.lights import LightRig, light_pose
+
+# Label renders encode the label id in the red channel; 0 is background.
+MAX_LABEL_ID = 255
+
+
+@dataclass
+class RenderPart:
+    """One part to draw: its mesh (metres, UVs in metres), label id and material."""
+
+    name: str
+    label_id: int
+    mesh: trimesh.Trimesh
+    material_id: int | None = None
+
+
+@dataclass
+class ViewRender:
+    color: np.ndarray  # (h, w, 4) uint8 sRGB + alpha (premultiplied over black)
+    depth: np.ndarray  # (h, w) float32 metres, 0 where empty
+    labels: np.ndarray  # (h, w) uint8 label ids, 0 = background
+
+    @property
+    def mask(self) -> np.ndarray:
+        """(h, w) bool: pixels covered by the object."""
+        return self.labels > 0
+
+
+_DEFAULT_MATERIAL = dict(baseColorFactor=(0.7, 0.7, 0.7, 1.0), metallicFactor=0.0, roughnessFactor=0.6)
+
+
+def _metric_uv_mesh(mesh: trimesh.Trimesh, tile_size_m: float) -> trimesh.Trimesh:
+    """A copy of ``mesh`` whose UVs are divided by the tile size, since pyrender has no texture transform."""
+    uv = getattr(mesh.visual, "uv", None)
+    copy = trimesh.Trimesh(vertices=mesh.vertices, faces=mesh.faces, vertex_normals=mesh.vertex_normals, process=False)
+    if uv is not None:
+        copy.visual = trimesh.visual.TextureVisuals(uv=np.asarray(uv, dtype=np.float64) / tile_size_m)
+    return copy
+
+
+class ShapeRenderer:
+    """Renders one shape at a time from any camera under any light rig.
+
+    Parameters
+    ----------
+    size : int
+        Square output size in pixels.
+    library : tmt.materials.Library or None
+        Where material maps come from; without it parts are drawn plain grey.
+    """
+
+    def __init__(self, size: int = 256, library=None) -> None:
+        self.size = size
+        self.library = library
+        self._renderer = pyrender.OffscreenRenderer(size, size)
+        self._scene: pyrender.Scene | None = None
+        self._part_nodes: list[tuple[pyrender.Node, RenderPart]] = []
+        self._light_nodes: list[pyrender.Node] = []
+        self._camera_node: pyrender.Node | None = None
+        self._materials: dict[int, tuple[object, float]] = {}
+
+    def close(self) -> None:
+        self._renderer.delete()
+
+    def __enter__(self) -> ShapeRenderer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _material(self, material_id: int | None):
+        """(pyrender material, tile size) for a library id, cached for the current shape."""
+        if material_id is None or self.library is None:
+            return pyrender.MetallicRoughnessMaterial(**_DEFAULT_MATERIAL), 1.0
+        if material_id not in self._materials:
+            from tmt.materials.render import to_pyrender_material
+
+            spec = self.library.specs[material_id]
+            self._materials[material_id] = (to_pyrender_material(spec, self.library.maps(material_id)), spec.tile_size_m)
+        return self._materials[material_id]
+
+    def set_shape(self, parts: list[RenderPart]) -> None:
+        """Build the scene for ``parts``; later renders draw this shape."""
+        if any(not 0 < p.label_id <= MAX_LABEL_ID for p in parts):
+            raise ValueError(f"label ids must be in 1..{MAX_LABEL_ID}")
+        self._scene = pyrender.Scene(bg_color=(0.0, 0.0, 0.0, 0.0), ambient_light=(0.3, 0.3, 0.3))
+        self._materials = {}
+        self._part_nodes = []
+        for part in parts:
+            material, tile = self._material(part.material_id)
+            mesh = pyrender.Mesh.from_trimesh(_metric_uv_mesh(part.mesh, tile), material=material, smooth=True)
+            self._part_nodes.append((self._scene.add(mesh, name=part.name), part))
+        self._light_nodes = []
+        self._camera_node = None
+
+    def _place_camera(self, camera: Camera) -> None:
+        assert self._scene is not None, "call set_shape first"
+        if self._camera_node is not None:
+            self._scene.remove_node(self._camera_node)
+        cam = pyrender.PerspectiveCamera(yfov=np.radians(camera.fov_deg), aspectRatio=1.0, znear=0.05, zfar=100.0)
+        self._camera_node = self._scene.add(cam, pose=camera.pose())
+
+    def _place_lights(self, camera: Camera, rig: LightRig) -> None:
+        assert self._scene is not None
+        for node in self._light_nodes:
+            self._scene.remove_node(node)
+        self._scene.ambient_light = np.full(3, rig.ambient)
+        target, cam_pose = np.asarray(camera.target), camera.pose()
+        self._light_nodes = []
+        for light in rig.lights:
+            if light.kind == "directional":
+                obj = pyrender.DirectionalLight(color=light.color, intensity=light.intensity)
+            else:
+                obj = pyrender.PointLight(color=light.color, intensity=light.intensity)
+            self._light_nodes.append(self._scene.add(obj, pose=light_pose(light, cam_pose, target)))
+
+    def render_color(self, camera: Camera, rig: LightRig) -> tuple[np.ndarray, np.ndarray]:
+        """PBR render: ((h, w, 4) uint8 RGBA, (h, w) float32 depth in metres)."""
+        self._place_camera(camera)
+        self._place_lights(camera, rig)
+        color, depth = self._renderer.render(self._scene, flags=pyrender.RenderFlags.RGBA)
+        return color, depth.astype(np.float32)
+
+    def render_labels(self, camera: Camera) -> np.ndarray:
+        """(h, w) uint8 part-label ids (0 = background), pixel-exact (no blending)."""
+        self._place_camera(camera)
+        seg_map = {node: (part.label_id, 0, 0) for node, part in self._part_nodes}
+        color, _ = self._renderer.render(self._scene, flags=pyrender.RenderFlags.SEG, seg_node_map=seg_map)
+        return np.ascontiguousarray(color[..., 0])
+
+    def render_parts(self, camera: Camera) -> np.ndarray:
+        """(h, w) int16 index of the visible part in the ``set_shape`` list, -1 = background."""
+        self._place_camera(camera)
+        seg_map = {node: ((i + 1) & 255, (i + 1) >> 8, 0) for i, (node, _) in enumerate(self._part_nodes)}
+        color, _ = self._renderer.render(self._scene, flags=pyrender.RenderFlags.SEG, seg_node_map=seg_map)
+        return (color[..., 0].astype(np.int16) | (color[..., 1].astype(np.int16) << 8)) - 1
+
+    def render_view(self, camera: Camera, rig: LightRig) -> ViewRender:
+        color, depth = self.render_color(camera, rig)
+        labels = self.render_labels(camera)
+        return ViewRender(color=color, depth=depth, labels=labels)
