@@ -1,0 +1,93 @@
+"""``tmt data build``: every promised file, a split by shape, resumable, deterministic."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from tmt.data.assign import MATERIAL_CATEGORIES, assign_materials, material_group
+from tmt.data.build import BuildConfig, build_dataset
+from tmt.labels import vocabulary
+
+VIEW_FILES = ("color.png", "label.png", "depth.png", "mask.png", "camera.json")
+
+
+@pytest.fixture(scope="module")
+def small_build(tmp_path_factory, library):
+    out = tmp_path_factory.mktemp("data")
+    config = BuildConfig("chair", shapes=4, views=2, seed=3, size=96, test_every=2)
+    summary = build_dataset(config, out, library=library)
+    return config, out, summary
+
+
+def test_build_writes_every_promised_file(small_build, library):
+    config, out, summary = small_build
+    assert summary["built"] == 4 and summary["views"] == 8
+    vocab = vocabulary("chair")
+    for index in range(config.shapes):
+        shape_dir = out / config.shape_id(index)
+        assert (shape_dir / "shape.glb").stat().st_size > 0
+        assignment = json.loads((shape_dir / "assignment.json").read_text())
+        assert assignment and all(0 <= a["material_id"] < len(library.specs) for a in assignment.values())
+        assigned_ids = {a["label_id"] for a in assignment.values()}
+        for view in range(config.views):
+            for suffix in VIEW_FILES:
+                assert (shape_dir / f"{view:02d}_{suffix}").exists(), f"{shape_dir}/{view:02d}_{suffix}"
+            labels = cv2.imread(str(shape_dir / f"{view:02d}_label.png"), cv2.IMREAD_UNCHANGED)
+            mask = cv2.imread(str(shape_dir / f"{view:02d}_mask.png"), cv2.IMREAD_UNCHANGED)
+            depth = cv2.imread(str(shape_dir / f"{view:02d}_depth.png"), cv2.IMREAD_UNCHANGED)
+            color = cv2.imread(str(shape_dir / f"{view:02d}_color.png"), cv2.IMREAD_UNCHANGED)
+            assert labels.shape == mask.shape == depth.shape == (96, 96)
+            assert depth.dtype == np.uint16 and color.shape[:2] == (96, 96)
+            present = set(np.unique(labels).tolist()) - {0}
+            assert present and present <= assigned_ids  # only labels of the shape's own parts
+            assert all(vocab.kinds[i - 1] == "leaf" for i in present)
+            assert ((labels > 0) == (mask > 0)).all()
+            assert ((depth > 0) == (mask > 0)).mean() > 0.99
+            camera = json.loads((shape_dir / f"{view:02d}_camera.json").read_text())
+            assert {"azimuth_deg", "elevation_deg", "distance", "fov_deg"} <= camera["camera"].keys()
+
+
+def test_split_is_by_shape(small_build):
+    _, out, summary = small_build
+    split = json.loads((out / "split.json").read_text())
+    assert split["train"] and split["test"]
+    assert not set(split["train"]) & set(split["test"])
+    assert summary["train"] + summary["test"] == 4
+
+
+def test_build_resumes_and_is_deterministic(small_build, library):
+    config, out, _ = small_build
+    victim = out / config.shape_id(1)
+    before = (victim / "01_color.png").read_bytes()
+    (victim / "done.json").unlink()
+    (victim / "01_color.png").unlink()
+    summary = build_dataset(config, out, library=library)
+    assert summary["built"] == 1 and summary["resumed"] == 3
+    assert (victim / "01_color.png").read_bytes() == before
+
+
+def test_grouped_assignment_shares_materials(library):
+    rng = np.random.default_rng(0)
+    labels = ["chair/chair_base/regular_leg_base/leg"] * 4 + ["chair/chair_seat/seat_surface/seat_single_surface"]
+    for _ in range(20):
+        mats = assign_materials("chair", labels, library, rng)
+        assert len(set(mats[:4])) == 1  # all legs share one material
+        assert library.specs[mats[4]].category in MATERIAL_CATEGORIES
+    assert material_group("bed", "bed/bed_unit/bed_sleep_area/pillow") == "pillow"
+
+
+def test_cli_refuses_a_mismatched_resume(small_build):
+    _, out, _ = small_build
+    proc = subprocess.run(
+        [sys.executable, "-m", "tmt.cli", "data", "build", "--category", "table", "--shapes", "1", "--out", str(out)],
+        capture_output=True, text=True,
+    )
+    assert proc.returncode == 2
+    assert "manifest.json" in proc.stderr and "Traceback" not in proc.stderr
