@@ -1,0 +1,52 @@
+"""Materials as pyrender materials (for the project's renderers and the standard scene).
+
+pyrender ignores texture transforms, so callers scale UVs by ``1 / spec.tile_size_m``
+(UVs in metres) themselves. pyrender's shader reads metalness/roughness from the
+texture's first two channels, so the glTF G/B channels are handed over as ``"GB"``.
+Sheen and clearcoat have no pyrender counterpart and are not represented here.
+"""
+
+from __future__ import annotations
+
+import tmt.render.gl  # noqa: F401  (EGL platform and np.infty, before pyrender)
+from tmt.materials.spec import MaterialMaps, MaterialSpec
+from tmt.render.gl import pyrender
+
+__all__ = ["to_pyrender_material"]
+
+_GLTF = pyrender.constants.GLTF
+
+
+def _texture(source, channels: str) -> pyrender.Texture:
+    # Repeat wrapping: the maps are tileable and UVs run over many tiles.
+    sampler = pyrender.Sampler(
+        wrapS=_GLTF.REPEAT,
+        wrapT=_GLTF.REPEAT,
+        magFilter=_GLTF.LINEAR,
+        minFilter=_GLTF.LINEAR_MIPMAP_LINEAR,
+    )
+    return pyrender.Texture(source=source, source_channels=channels, sampler=sampler)
+
+
+def to_pyrender_material(spec: MaterialSpec, maps: MaterialMaps) -> pyrender.MetallicRoughnessMaterial:
+    """Build a textured metallic-roughness material; all factors are 1 so the maps rule.
+
+    Parameters
+    ----------
+    spec : MaterialSpec
+    maps : MaterialMaps
+        ``(S, S, 3) uint8`` base colour (sRGB), metallic-roughness (glTF G/B) and normal maps.
+
+    Returns
+    -------
+    pyrender.MetallicRoughnessMaterial
+    """
+    return pyrender.MetallicRoughnessMaterial(
+        name=spec.name,
+        baseColorFactor=[1.0, 1.0, 1.0, 1.0],
+        metallicFactor=1.0,
+        roughnessFactor=1.0,
+        baseColorTexture=_texture(maps.base_color, "RGB"),
+        metallicRoughnessTexture=_texture(maps.metallic_roughness, "GB"),
+        normalTexture=_texture(maps.normal, "RGB"),
+    )
