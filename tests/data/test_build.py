@@ -49,7 +49,7 @@ def test_build_writes_every_promised_file(small_build, library):
             assert present and present <= assigned_ids  # only labels of the shape's own parts
             assert all(vocab.kinds[i - 1] == "leaf" for i in present)
             assert ((labels > 0) == (mask > 0)).all()
-            assert ((depth > 0) == (mask > 0)).mean() > 0.99
+            assert ((depth > 0) == (mask > 0)).all()
             camera = json.loads((shape_dir / f"{view:02d}_camera.json").read_text())
             assert {"azimuth_deg", "elevation_deg", "distance", "fov_deg"} <= camera["camera"].keys()
 

@@ -45,7 +45,7 @@ def test_label_render_is_pixel_exact_and_matches_depth(renderer):
     view = renderer.render_view(camera, sample_rig(np.random.default_rng(1), "studio"))
     assert set(np.unique(view.labels).tolist()) == {0, 3, 4}  # no blended in-between values
     covered = view.depth > 0
-    assert (covered == view.mask).mean() > 0.995
+    assert (covered == view.mask).all()  # depth and labels come from one pass
     assert view.color.shape == (128, 128, 4) and view.color.dtype == np.uint8
     assert (view.color[..., 3][view.mask] > 0).all()
     assert view.color[..., 3][~covered].max() < 255  # background stays transparent (edges may blend)

@@ -33,7 +33,7 @@ class RenderPart:
 @dataclass
 class ViewRender:
     color: np.ndarray  # (h, w, 4) uint8 sRGB + alpha (premultiplied over black)
-    depth: np.ndarray  # (h, w) float32 metres, 0 where empty
+    depth: np.ndarray  # (h, w) float32 metres, 0 where empty (from the label pass: aligned with labels)
     labels: np.ndarray  # (h, w) uint8 label ids, 0 = background
 
     @property
@@ -47,8 +47,12 @@ _DEFAULT_MATERIAL = dict(baseColorFactor=(0.7, 0.7, 0.7, 1.0), metallicFactor=0.
 
 def _metric_uv_mesh(mesh: trimesh.Trimesh, tile_size_m: float) -> trimesh.Trimesh:
     """A copy of ``mesh`` whose UVs are divided by the tile size, since pyrender has no texture transform."""
+    from tmt.shapes.primitives import shading_normals
+
     uv = getattr(mesh.visual, "uv", None)
-    copy = trimesh.Trimesh(vertices=mesh.vertices, faces=mesh.faces, vertex_normals=mesh.vertex_normals, process=False)
+    # Smooth across UV-seam duplicates but keep creases: trimesh's own normals show the seams.
+    normals = shading_normals(mesh)
+    copy = trimesh.Trimesh(vertices=mesh.vertices, faces=mesh.faces, vertex_normals=normals, process=False)
     if uv is not None:
         copy.visual = trimesh.visual.TextureVisuals(uv=np.asarray(uv, dtype=np.float64) / tile_size_m)
     return copy
@@ -137,12 +141,19 @@ class ShapeRenderer:
         color, depth = self._renderer.render(self._scene, flags=pyrender.RenderFlags.RGBA)
         return color, depth.astype(np.float32)
 
-    def render_labels(self, camera: Camera) -> np.ndarray:
-        """(h, w) uint8 part-label ids (0 = background), pixel-exact (no blending)."""
+    def render_labels_depth(self, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
+        """Label ids and depth from one single-sampled pass, so both agree pixel for pixel.
+
+        Returns ((h, w) uint8 label ids, 0 = background; (h, w) float32 depth in metres, 0 = empty).
+        """
         self._place_camera(camera)
         seg_map = {node: (part.label_id, 0, 0) for node, part in self._part_nodes}
-        color, _ = self._renderer.render(self._scene, flags=pyrender.RenderFlags.SEG, seg_node_map=seg_map)
-        return np.ascontiguousarray(color[..., 0])
+        color, depth = self._renderer.render(self._scene, flags=pyrender.RenderFlags.SEG, seg_node_map=seg_map)
+        return np.ascontiguousarray(color[..., 0]), depth.astype(np.float32)
+
+    def render_labels(self, camera: Camera) -> np.ndarray:
+        """(h, w) uint8 part-label ids (0 = background), pixel-exact (no blending)."""
+        return self.render_labels_depth(camera)[0]
 
     def render_parts(self, camera: Camera) -> np.ndarray:
         """(h, w) int16 index of the visible part in the ``set_shape`` list, -1 = background."""
@@ -152,6 +163,6 @@ class ShapeRenderer:
         return (color[..., 0].astype(np.int16) | (color[..., 1].astype(np.int16) << 8)) - 1
 
     def render_view(self, camera: Camera, rig: LightRig) -> ViewRender:
-        color, depth = self.render_color(camera, rig)
-        labels = self.render_labels(camera)
+        color, _ = self.render_color(camera, rig)
+        labels, depth = self.render_labels_depth(camera)
         return ViewRender(color=color, depth=depth, labels=labels)

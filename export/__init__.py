@@ -1,0 +1,1 @@
+"""Writers for the project's output formats (binary glTF)."""

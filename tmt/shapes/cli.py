@@ -1,0 +1,102 @@
+"""``tmt shapes``: generate procedural shapes as GLB files, list the families."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from tmt.labels import CATEGORIES
+
+
+def shape_seed(seed: int, k: int) -> int:
+    """The seed of the ``k``-th shape of a run seeded with ``seed`` (independent streams per k)."""
+    return int(np.random.SeedSequence([seed, k]).generate_state(1)[0])
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("shapes", help="procedural part-segmented shapes")
+    sub = parser.add_subparsers(dest="shapes_command", metavar="SUBCOMMAND")
+    parser.set_defaults(func=lambda args: (parser.print_help(), 2)[1])
+
+    gen = sub.add_parser("generate", help="write N shapes as GLB files plus summary.json")
+    gen.add_argument("--category", required=True, choices=CATEGORIES)
+    gen.add_argument("--count", type=int, default=10, help="number of shapes (default 10)")
+    gen.add_argument(
+        "--seed", type=int, default=0, help="run seed; shape k uses a seed derived from (seed, k)"
+    )
+    gen.add_argument("--out", type=Path, required=True, help="output folder")
+    gen.add_argument("--family", default=None, help="one family for all shapes (default: drawn per shape)")
+    gen.set_defaults(func=_generate)
+
+    fam = sub.add_parser("families", help="list the structural families per category")
+    fam.set_defaults(func=_families)
+
+
+def _generate(args: argparse.Namespace) -> int:
+    from tmt.shapes import FAMILIES, generate_shape, write_glb
+
+    if args.family is not None and args.family not in FAMILIES[args.category]:
+        print(
+            f"error: unknown {args.category} family {args.family!r}; "
+            f"choose from {', '.join(FAMILIES[args.category])}"
+        )
+        return 2
+    if args.count < 0:
+        print("error: --count must be >= 0")
+        return 2
+    args.out.mkdir(parents=True, exist_ok=True)
+    records, families, labels = [], Counter(), Counter()
+    start = time.perf_counter()
+    for k in range(args.count):
+        seed = shape_seed(args.seed, k)
+        shape = generate_shape(args.category, seed, args.family)
+        name = f"{args.category}_{args.seed}_{k}.glb"
+        write_glb(shape, args.out / name)
+        part_labels = [p.label for p in shape.parts]
+        families[shape.family] += 1
+        labels.update(part_labels)
+        records.append(
+            {
+                "file": name,
+                "seed": seed,
+                "family": shape.family,
+                "parts": len(shape.parts),
+                "labels": sorted(set(part_labels)),
+                "faces": shape.face_count(),
+            }
+        )
+        print(
+            f"[{k + 1}/{args.count}] {name}: {shape.family}, {len(shape.parts)} parts, "
+            f"{shape.face_count()} faces"
+        )
+    seconds = time.perf_counter() - start
+    summary = {
+        "category": args.category,
+        "seed": args.seed,
+        "count": args.count,
+        "shapes": records,
+        "totals": {
+            "families": dict(sorted(families.items())),
+            "labels": dict(sorted(labels.items())),
+            "faces": sum(r["faces"] for r in records),
+            "seconds": round(seconds, 3),
+            "shapes_per_second": round(args.count / seconds, 2) if seconds > 0 else None,
+        },
+    }
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    rate = summary["totals"]["shapes_per_second"]
+    print(f"wrote {args.count} shapes and summary.json to {args.out} ({rate} shapes/s)")
+    return 0
+
+
+def _families(args: argparse.Namespace) -> int:
+    from tmt.shapes import FAMILIES
+
+    for category, names in FAMILIES.items():
+        print(f"{category}: {', '.join(names)}")
+    return 0

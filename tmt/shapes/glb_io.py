@@ -1,0 +1,542 @@
+"""Part-segmented shapes as binary glTF: writing ours, and reading (possibly hostile) user files.
+
+Written layout: one scene with a root node named after the shape (``extras = {"category", "family"}``)
+whose children are the parts, one node and one mesh per part, both named after the part, with
+``extras = {"part_label": <full PartNet path>}``. Attributes are POSITION, NORMAL and TEXCOORD_0 (metric
+UVs; stored as glTF ``t = 1 - v`` like trimesh does, so ``v`` points up in both).
+
+Reading accepts any GLB whose nodes carry meshes. Error codes (``InputError.code``):
+
+``shape_unreadable``     the path is missing or not a readable file
+``shape_empty``          zero bytes, or meshes without a single triangle
+``shape_corrupt``        bad magic/version/length, broken chunks, bad JSON, out-of-range indices/offsets
+``shape_unsupported``    geometry compression extensions (Draco, meshopt) that we do not decode
+``shape_external_uri``   a buffer or image points outside the file (never fetched)
+``shape_too_many_faces`` more triangles than ``max_faces`` (counted from accessors before decoding)
+``shape_non_finite``     NaN or infinite positions or node transforms
+``shape_no_parts``       no node of the scene instantiates a mesh
+``shape_unknown_category`` no category given, and none found in labels, root extras or node names
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import struct
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+from trimesh.visual import TextureVisuals
+
+from export.glb import (
+    ARRAY_BUFFER,
+    CHUNK_BIN,
+    CHUNK_JSON,
+    COMPONENT_DTYPES,
+    ELEMENT_ARRAY_BUFFER,
+    GLB_MAGIC,
+    TYPE_SIZES,
+    GlbBuilder,
+)
+from tmt.errors import InputError
+from tmt.labels import CATEGORIES, infer_category, vocabulary
+from tmt.shapes.model import Part, Shape
+from tmt.shapes.primitives import shading_normals
+from tmt.shapes.uv import box_project_uv, has_uv
+
+DEFAULT_MATERIAL = {
+    "name": "default_grey",
+    "pbrMetallicRoughness": {
+        "baseColorFactor": [0.8, 0.8, 0.8, 1.0],
+        "metallicFactor": 0.0,
+        "roughnessFactor": 0.8,
+    },
+}
+_UNSUPPORTED_EXTENSIONS = ("KHR_draco_mesh_compression", "EXT_meshopt_compression")
+
+
+# ---------------------------------------------------------------------------------------------- writing
+
+
+def add_part_mesh(builder: GlbBuilder, name: str, mesh: trimesh.Trimesh, material: int | None) -> int:
+    """Add ``mesh`` as a one-primitive glTF mesh (POSITION, NORMAL, TEXCOORD_0 if any, indices)."""
+    verts = np.asarray(mesh.vertices, dtype=np.float32)
+    normals = shading_normals(mesh).astype(np.float32)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)  # unit after the float32 cast
+    attrs = {
+        "POSITION": builder.add_accessor(verts, target=ARRAY_BUFFER, bounds=True),
+        "NORMAL": builder.add_accessor(normals, target=ARRAY_BUFFER),
+    }
+    if has_uv(mesh):
+        uv = np.asarray(mesh.visual.uv, dtype=np.float64).copy()
+        uv[:, 1] = 1.0 - uv[:, 1]
+        attrs["TEXCOORD_0"] = builder.add_accessor(uv.astype(np.float32), target=ARRAY_BUFFER)
+    # uint16 when it fits; 65535 is the primitive-restart value, so it must stay unused
+    itype = np.uint16 if len(verts) < 65535 else np.uint32
+    indices = builder.add_accessor(np.asarray(mesh.faces).astype(itype).ravel(), target=ELEMENT_ARRAY_BUFFER)
+    prim: dict[str, Any] = {"attributes": attrs, "indices": indices, "mode": 4}
+    if material is not None:
+        prim["material"] = material
+    return builder.add_mesh(name, [prim])
+
+
+def shape_to_glb(shape: Shape) -> bytes:
+    """The GLB bytes of ``shape`` (deterministic)."""
+    b = GlbBuilder()
+    material = b.add_material(DEFAULT_MATERIAL)
+    children = []
+    for part in shape.parts:
+        mesh = add_part_mesh(b, part.name, part.mesh, material)
+        children.append(b.add_node(part.name, mesh=mesh, extras={"part_label": part.label}))
+    root = b.add_node(
+        shape.name, children=children, extras={"category": shape.category, "family": shape.family}
+    )
+    b.add_scene([root], name=shape.name)
+    return b.to_bytes()
+
+
+def write_glb(shape: Shape, path: str | Path | None) -> bytes:
+    """Write ``shape`` to ``path`` as GLB (skipped when ``path`` is None) and return the bytes."""
+    data = shape_to_glb(shape)
+    if path is not None:
+        Path(path).write_bytes(data)
+    return data
+
+
+# ---------------------------------------------------------------------------------------------- reading
+
+
+class _Doc:
+    """A parsed GLB: JSON document and its decoded buffers, with checked accessor reads."""
+
+    def __init__(self, src: str, doc: dict[str, Any], bin_chunk: bytes | None) -> None:
+        self.src = src
+        self.doc = doc
+        self.buffers = [self._buffer(i, b, bin_chunk) for i, b in enumerate(self.list("buffers"))]
+
+    def fail(self, code: str, message: str) -> InputError:
+        return InputError(self.src, code, message)
+
+    def list(self, key: str) -> list[Any]:
+        value = self.doc.get(key, [])
+        if not isinstance(value, list):
+            raise self.fail("shape_corrupt", f"'{key}' is not an array")
+        return value
+
+    def item(self, key: str, index: Any) -> dict[str, Any]:
+        items = self.list(key)
+        if not isinstance(index, int) or isinstance(index, bool) or not 0 <= index < len(items):
+            raise self.fail("shape_corrupt", f"{key}[{index!r}] does not exist")
+        if not isinstance(items[index], dict):
+            raise self.fail("shape_corrupt", f"{key}[{index}] is not an object")
+        return items[index]
+
+    def _buffer(self, i: int, buf: dict[str, Any], bin_chunk: bytes | None) -> bytes:
+        length = int(buf.get("byteLength", 0))
+        uri = buf.get("uri")
+        if uri is not None:
+            data = _data_uri(self, uri, f"buffers[{i}]")
+        elif i == 0 and bin_chunk is not None:
+            data = bin_chunk
+        else:
+            raise self.fail("shape_corrupt", f"buffers[{i}] has no data (no BIN chunk)")
+        if length > len(data) or length < 0:
+            raise self.fail("shape_corrupt", f"buffers[{i}] declares {length} bytes but holds {len(data)}")
+        return data[:length]
+
+    def _view(self, index: Any) -> tuple[bytes, int, int, int | None]:
+        view = self.item("bufferViews", index)
+        buf_i = view["buffer"]
+        if not isinstance(buf_i, int) or not 0 <= buf_i < len(self.buffers):
+            raise self.fail("shape_corrupt", f"bufferViews[{index}] refers to a missing buffer")
+        off, length = int(view.get("byteOffset", 0)), int(view["byteLength"])
+        stride = view.get("byteStride")
+        buf = self.buffers[buf_i]
+        if off < 0 or length < 0 or off + length > len(buf):
+            raise self.fail("shape_corrupt", f"bufferViews[{index}] lies outside its buffer")
+        return buf, off, length, None if stride is None else int(stride)
+
+    def _raw(
+        self, view_i: Any, offset: int, count: int, dtype: np.dtype, width: int, what: str
+    ) -> np.ndarray:
+        buf, voff, vlen, stride = self._view(view_i)
+        elem = dtype.itemsize * width
+        stride = stride or elem
+        if offset < 0 or stride < elem or (count and offset + stride * (count - 1) + elem > vlen):
+            raise self.fail("shape_corrupt", f"{what} reads past the end of its buffer view")
+        if count == 0:
+            return np.zeros((0, width), dtype)
+        arr = np.ndarray(
+            (count, width),
+            dtype=dtype.newbyteorder("<"),
+            buffer=buf,
+            offset=voff + offset,
+            strides=(stride, dtype.itemsize),
+        )
+        return arr.copy()
+
+    def accessor(self, index: Any) -> np.ndarray:
+        """Decode accessor ``index`` to a (count, width) array (float64 if normalized)."""
+        acc = self.item("accessors", index)
+        ctype, atype, count = acc["componentType"], acc["type"], int(acc["count"])
+        if ctype not in COMPONENT_DTYPES or atype not in TYPE_SIZES or count < 0:
+            raise self.fail("shape_corrupt", f"accessors[{index}] has an invalid type")
+        dtype, width = COMPONENT_DTYPES[ctype], TYPE_SIZES[atype]
+        if "bufferView" in acc:
+            arr = self._raw(
+                acc["bufferView"], int(acc.get("byteOffset", 0)), count, dtype, width, f"accessors[{index}]"
+            )
+        else:
+            arr = np.zeros((count, width), dtype)
+        sparse = acc.get("sparse")
+        if isinstance(sparse, dict):
+            n = int(sparse["count"])
+            ind, val = sparse["indices"], sparse["values"]
+            if ind["componentType"] not in COMPONENT_DTYPES:
+                raise self.fail("shape_corrupt", f"accessors[{index}] has invalid sparse indices")
+            idx = self._raw(
+                ind["bufferView"],
+                int(ind.get("byteOffset", 0)),
+                n,
+                COMPONENT_DTYPES[ind["componentType"]],
+                1,
+                f"accessors[{index}].sparse",
+            )[:, 0]
+            vals = self._raw(
+                val["bufferView"],
+                int(val.get("byteOffset", 0)),
+                n,
+                dtype,
+                width,
+                f"accessors[{index}].sparse",
+            )
+            if n and (idx.astype(np.int64).max() >= count or idx.astype(np.int64).min() < 0):
+                raise self.fail("shape_corrupt", f"accessors[{index}] sparse index out of range")
+            arr[idx.astype(np.int64)] = vals
+        if acc.get("normalized") and dtype.kind in "iu":
+            info = np.iinfo(dtype)
+            return np.maximum(arr / float(info.max), -1.0)
+        return arr
+
+    def accessor_count(self, index: Any) -> int:
+        return int(self.item("accessors", index)["count"])
+
+
+def _data_uri(doc: _Doc, uri: Any, what: str) -> bytes:
+    """Decode a base64 ``data:`` URI; anything else is an external reference we refuse to follow."""
+    if not isinstance(uri, str) or not uri.startswith("data:"):
+        raise doc.fail(
+            "shape_external_uri",
+            f"{what} refers to an external file ({str(uri)[:80]!r}); embed all data in the GLB",
+        )
+    head, _, payload = uri.partition(",")
+    if not head.endswith(";base64"):
+        raise doc.fail("shape_corrupt", f"{what} has a data URI that is not base64")
+    try:
+        return base64.b64decode(payload, validate=True)
+    except ValueError as err:
+        raise doc.fail("shape_corrupt", f"{what} has an invalid base64 data URI") from err
+
+
+def _parse_container(src: str, data: bytes) -> tuple[dict[str, Any], bytes | None]:
+    """Check the GLB header and chunks; return the JSON document and the BIN chunk (or None)."""
+
+    def corrupt(msg: str) -> InputError:
+        return InputError(src, "shape_corrupt", msg)
+
+    if len(data) < 12:
+        raise corrupt(f"truncated: {len(data)} bytes is shorter than a GLB header")
+    magic, version, length = struct.unpack_from("<4sII", data, 0)
+    if magic != GLB_MAGIC:
+        raise corrupt("not a binary glTF file (bad magic; expected 'glTF')")
+    if version != 2:
+        raise corrupt(f"unsupported GLB version {version} (expected 2)")
+    if length != len(data):
+        raise corrupt(f"header declares {length} bytes but the file has {len(data)} (truncated or padded)")
+    chunks: list[tuple[int, bytes]] = []
+    off = 12
+    while off < length:
+        if off + 8 > length:
+            raise corrupt("truncated chunk header")
+        clen, ctype = struct.unpack_from("<II", data, off)
+        if off + 8 + clen > length:
+            raise corrupt("chunk extends past the end of the file")
+        chunks.append((ctype, data[off + 8 : off + 8 + clen]))
+        off += 8 + clen  # chunk lengths are multiples of 4 by the spec
+    if not chunks or chunks[0][0] != CHUNK_JSON:
+        raise corrupt("the first chunk is not JSON")
+    try:
+        doc = json.loads(chunks[0][1].decode("utf-8").rstrip(" \t\r\n\x00"))
+    except (UnicodeDecodeError, ValueError, RecursionError) as err:
+        raise corrupt(f"invalid JSON chunk: {err}") from err
+    if not isinstance(doc, dict):
+        raise corrupt("the JSON chunk is not an object")
+    asset = doc.get("asset")
+    if not isinstance(asset, dict) or not str(asset.get("version", "")).startswith("2"):
+        raise corrupt("missing asset.version 2.x")
+    bin_chunk = chunks[1][1] if len(chunks) > 1 and chunks[1][0] == CHUNK_BIN else None
+    return doc, bin_chunk
+
+
+def _node_matrix(d: _Doc, node: dict[str, Any], i: int) -> np.ndarray:
+    if "matrix" in node:
+        m = np.asarray(node["matrix"], dtype=np.float64)
+        if m.shape != (16,):
+            raise d.fail("shape_corrupt", f"nodes[{i}].matrix is not 16 numbers")
+        m = m.reshape(4, 4).T  # glTF is column-major
+    else:
+        t = np.asarray(node.get("translation", (0, 0, 0)), dtype=np.float64)
+        q = np.asarray(node.get("rotation", (0, 0, 0, 1)), dtype=np.float64)
+        s = np.asarray(node.get("scale", (1, 1, 1)), dtype=np.float64)
+        if t.shape != (3,) or q.shape != (4,) or s.shape != (3,):
+            raise d.fail("shape_corrupt", f"nodes[{i}] has a malformed translation/rotation/scale")
+        m = trimesh.transformations.quaternion_matrix(q[[3, 0, 1, 2]])  # wxyz
+        m[:3, :3] = m[:3, :3] * s[None, :]
+        m[:3, 3] = t
+    if not np.isfinite(m).all():
+        raise d.fail("shape_non_finite", f"nodes[{i}] has a non-finite transform")
+    return m
+
+
+def _mesh_nodes(d: _Doc) -> list[tuple[int, np.ndarray]]:
+    """(node index, world matrix) of every mesh-carrying node of the default scene, depth first."""
+    nodes = d.list("nodes")
+    scenes = d.list("scenes")
+    if scenes:
+        scene = d.item("scenes", d.doc.get("scene", 0))
+        roots = list(scene.get("nodes", []))
+    else:
+        children = {c for n in nodes if isinstance(n, dict) for c in n.get("children", [])}
+        roots = [i for i in range(len(nodes)) if i not in children]
+    out, seen = [], set()
+    stack = [(r, np.eye(4)) for r in reversed(roots)]
+    while stack:
+        i, parent = stack.pop()
+        node = d.item("nodes", i)
+        if i in seen:
+            raise d.fail("shape_corrupt", f"nodes[{i}] is reached twice (a cycle or several parents)")
+        seen.add(i)
+        world = parent @ _node_matrix(d, node, i)
+        if "mesh" in node:
+            d.item("meshes", node["mesh"])
+            out.append((i, world))
+        stack.extend((c, world) for c in reversed(list(node.get("children", []))))
+    return out
+
+
+def _triangle_count(d: _Doc, prim: dict[str, Any]) -> int:
+    mode = prim.get("mode", 4)
+    if mode not in (4, 5, 6):
+        return 0  # points and lines carry no surface
+    n = (
+        d.accessor_count(prim["indices"])
+        if "indices" in prim
+        else d.accessor_count(prim["attributes"]["POSITION"])
+    )
+    return n // 3 if mode == 4 else max(n - 2, 0)
+
+
+def _primitive(d: _Doc, prim: dict[str, Any], where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """(vertices (n,3), faces (m,3), uv (n,2) or None) of one triangle primitive."""
+    pos = d.accessor(prim["attributes"]["POSITION"]).astype(np.float64)
+    if pos.shape[1] != 3:
+        raise d.fail("shape_corrupt", f"{where}: POSITION is not VEC3")
+    if not np.isfinite(pos).all():
+        raise d.fail("shape_non_finite", f"{where}: vertex positions contain NaN or infinity")
+    if "indices" in prim:
+        idx = d.accessor(prim["indices"])
+        if idx.shape[1] != 1 or idx.dtype.kind not in "iu":
+            raise d.fail("shape_corrupt", f"{where}: indices are not integer scalars")
+        idx = idx[:, 0].astype(np.int64)
+    else:
+        idx = np.arange(len(pos))
+    if len(idx) and (idx.min() < 0 or idx.max() >= len(pos)):
+        raise d.fail("shape_corrupt", f"{where}: an index points past the {len(pos)} vertices")
+    mode = prim.get("mode", 4)
+    if mode == 4:
+        faces = idx[: len(idx) // 3 * 3].reshape(-1, 3)
+    elif mode == 5:  # strip: every other triangle is flipped to keep the winding
+        k = np.arange(max(len(idx) - 2, 0))
+        faces = np.column_stack([idx[k], idx[k + 1 + k % 2], idx[k + 2 - k % 2]])
+    else:  # fan
+        k = np.arange(1, max(len(idx) - 1, 1))
+        faces = np.column_stack([np.full(len(k), idx[0] if len(idx) else 0), idx[k], idx[k + 1]])
+    uv = None
+    if "TEXCOORD_0" in prim["attributes"]:
+        t = d.accessor(prim["attributes"]["TEXCOORD_0"]).astype(np.float64)
+        if t.shape == (len(pos), 2) and np.isfinite(t).all():
+            uv = np.column_stack([t[:, 0], 1.0 - t[:, 1]])
+    return pos, faces.reshape(-1, 3), uv
+
+
+def _node_mesh(d: _Doc, node_i: int, world: np.ndarray) -> trimesh.Trimesh | None:
+    node = d.item("nodes", node_i)
+    mesh_i = node["mesh"]
+    prims = d.item("meshes", mesh_i).get("primitives", [])
+    verts, faces, uvs, base = [], [], [], 0
+    for k, prim in enumerate(prims):
+        if not isinstance(prim, dict) or prim.get("mode", 4) not in (4, 5, 6):
+            continue
+        v, f, uv = _primitive(d, prim, f"meshes[{mesh_i}].primitives[{k}]")
+        verts.append(v)
+        faces.append(f + base)
+        uvs.append(uv)
+        base += len(v)
+    if not verts or base == 0 or sum(len(f) for f in faces) == 0:
+        return None
+    v = np.concatenate(verts) @ world[:3, :3].T + world[:3, 3]
+    f = np.concatenate(faces)
+    if np.linalg.det(world[:3, :3]) < 0:  # a mirroring transform turns the faces inside out
+        f = f[:, ::-1]
+    if all(uv is not None for uv in uvs):
+        return trimesh.Trimesh(v, f, visual=TextureVisuals(uv=np.concatenate(uvs)), process=False)
+    return box_project_uv(trimesh.Trimesh(v, f, process=False))
+
+
+def _components(mesh: trimesh.Trimesh) -> list[trimesh.Trimesh]:
+    """Connected pieces of ``mesh``; vertices split only for UV seams (same position) count as joined."""
+    _, weld = np.unique(np.round(mesh.vertices * 1e7).astype(np.int64), axis=0, return_inverse=True)
+    welded = weld.ravel()[mesh.faces]
+    adjacency = trimesh.graph.face_adjacency(welded)
+    labels = trimesh.graph.connected_component_labels(adjacency, node_count=len(welded))
+    if labels.max(initial=0) == 0:
+        return [mesh]
+    groups = [np.flatnonzero(labels == k) for k in range(labels.max() + 1)]
+    return [mesh.submesh([g], append=True) for g in groups]
+
+
+def _extras(obj: Any) -> dict[str, Any]:
+    extras = obj.get("extras") if isinstance(obj, dict) else None
+    return extras if isinstance(extras, dict) else {}
+
+
+def _pick_category(d: _Doc, names: list[str], hints: list[str], category: str | None) -> str:
+    if category is not None:
+        if category not in CATEGORIES:
+            raise d.fail("shape_unknown_category", f"unknown category {category!r}")
+        return category
+    found = infer_category([h for h in hints if any(h in vocabulary(c) for c in CATEGORIES)])
+    if found:
+        return found
+    for obj in [*(d.list("nodes")), d.doc]:
+        cat = _extras(obj).get("category")
+        if cat in CATEGORIES:
+            return cat
+    # Last resort: the category whose vocabulary recognises the most node names, if it is unique.
+    scores = {c: sum(vocabulary(c).resolve(n) is not None for n in names) for c in CATEGORIES}
+    best = sorted(scores.values())
+    if best[-1] > 0 and best[-1] > best[-2]:
+        return max(scores, key=scores.__getitem__)
+    raise d.fail(
+        "shape_unknown_category",
+        "cannot tell whether this is a chair, table or bed; "
+        "pass the category or label the parts (node extras.part_label)",
+    )
+
+
+def read_glb(path: str | Path, *, category: str | None = None, max_faces: int = 500_000) -> Shape:
+    """Read a part-segmented shape from a GLB file, checking it thoroughly first.
+
+    Parts are the mesh-carrying nodes of the default scene, in world coordinates. A part's label is its
+    node's ``extras.part_label`` if that resolves in the category's vocabulary, else its node (or mesh)
+    name resolved with ``Vocabulary.resolve``, else the category root label (the name is kept). A file
+    that is one unlabelled mesh is split into connected components named ``component_<k>``. Parts keep
+    the file's UVs (TEXCOORD_0) or get box-projected metric UVs.
+
+    Raises
+    ------
+    InputError
+        with a code listed in this module's docstring.
+    """
+    src = str(path)
+    p = Path(path)
+    try:
+        if not p.is_file():
+            raise InputError(src, "shape_unreadable", "no such file")
+        data = p.read_bytes()
+    except OSError as err:
+        raise InputError(src, "shape_unreadable", f"cannot read the file: {err.strerror or err}") from err
+    if not data:
+        raise InputError(src, "shape_empty", "the file is empty (0 bytes)")
+    try:
+        return _read(src, p, data, category, max_faces)
+    except InputError:
+        raise
+    except (
+        KeyError,
+        TypeError,
+        ValueError,
+        IndexError,
+        AttributeError,
+        OverflowError,
+        struct.error,
+        RecursionError,
+        MemoryError,
+    ) as err:
+        raise InputError(src, "shape_corrupt", f"malformed glTF ({type(err).__name__}: {err})") from err
+
+
+def _read(src: str, p: Path, data: bytes, category: str | None, max_faces: int) -> Shape:
+    doc, bin_chunk = _parse_container(src, data)
+    d = _Doc(src, doc, bin_chunk)
+    for ext in d.list("extensionsRequired"):
+        if ext in _UNSUPPORTED_EXTENSIONS:
+            raise d.fail("shape_unsupported", f"compressed geometry ({ext}) is not supported")
+    for i, img in enumerate(d.list("images")):
+        if isinstance(img, dict) and "uri" in img:
+            _data_uri(d, img["uri"], f"images[{i}]")
+    mesh_nodes = _mesh_nodes(d)
+    if not mesh_nodes:
+        raise d.fail("shape_no_parts", "no node of the scene holds a mesh")
+    total = sum(
+        _triangle_count(d, prim)
+        for i, _ in mesh_nodes
+        for prim in d.item("meshes", d.item("nodes", i)["mesh"]).get("primitives", [])
+        if isinstance(prim, dict)
+    )
+    if total > max_faces:
+        raise d.fail("shape_too_many_faces", f"{total} triangles is more than the limit of {max_faces}")
+    if total == 0:
+        raise d.fail("shape_empty", "the meshes hold no triangles")
+
+    entries, used = [], set()
+    for i, world in mesh_nodes:
+        mesh = _node_mesh(d, i, world)
+        if mesh is None:
+            continue
+        node = d.item("nodes", i)
+        mesh_name = d.item("meshes", node["mesh"]).get("name")
+        name = str(node.get("name") or mesh_name or f"node_{i}")
+        base, k = name, 1
+        while name in used:  # names must be unique within a shape
+            name, k = f"{base}_{k}", k + 1
+        used.add(name)
+        hint = _extras(node).get("part_label")
+        names = [x for x in (node.get("name"), mesh_name) if isinstance(x, str)]
+        entries.append((name, hint if isinstance(hint, str) else None, names, mesh))
+    if not entries:
+        raise d.fail("shape_empty", "the meshes hold no triangles")
+
+    cat = _pick_category(d, [n for e in entries for n in e[2]], [e[1] for e in entries if e[1]], category)
+    vocab = vocabulary(cat)
+    parts = []
+    for name, hint, names, mesh in entries:
+        label = next((lab for lab in map(vocab.resolve, [hint] * bool(hint) + names) if lab), cat)
+        parts.append(Part(name, label, mesh))
+    if len(parts) == 1 and parts[0].label == cat:
+        pieces = _components(parts[0].mesh)
+        if len(pieces) > 1:
+            parts = [
+                Part(f"component_{k}", cat, m if has_uv(m) else box_project_uv(m))
+                for k, m in enumerate(pieces)
+            ]
+    roots = [n for n in d.list("nodes") if isinstance(n, dict) and "category" in _extras(n)]
+    root = roots[0] if roots else {}
+    return Shape(
+        category=cat,
+        family=str(_extras(root).get("family", "unknown")),
+        name=str(root.get("name") or p.stem),
+        parts=parts,
+    )

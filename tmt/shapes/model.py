@@ -1,0 +1,44 @@
+"""The part-segmented shape: named, labelled meshes in metres (glTF Y-up, on y=0, front towards +Z)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+
+
+@dataclass
+class Part:
+    """One labelled piece of a shape.
+
+    ``name`` is unique within the shape (``leg_2``); ``label`` is a full PartNet path from
+    ``tmt.labels.vocabulary(category)`` (a leaf for generated shapes); ``mesh`` is in metres with outward
+    normals, and ``mesh.visual.uv`` holds metric UVs (n, 2).
+    """
+
+    name: str
+    label: str
+    mesh: trimesh.Trimesh
+
+
+@dataclass
+class Shape:
+    """A part-segmented object of one category (``chair``, ``table`` or ``bed``)."""
+
+    category: str
+    family: str
+    name: str
+    parts: list[Part] = field(default_factory=list)
+
+    def face_count(self) -> int:
+        return int(sum(len(p.mesh.faces) for p in self.parts))
+
+    def bounds(self) -> np.ndarray:
+        """(2, 3) float64: the min and max corner over all parts."""
+        b = np.array([p.mesh.bounds for p in self.parts])  # (parts, 2, 3)
+        return np.stack([b[:, 0].min(axis=0), b[:, 1].max(axis=0)])
+
+    def labels(self) -> list[str]:
+        """The distinct part labels, in first-use order."""
+        return list(dict.fromkeys(p.label for p in self.parts))
