@@ -40,9 +40,11 @@ def sample_background(rng: np.random.Generator, size: int, kind: str | None = No
         grain = cv2.GaussianBlur(rng.normal(0, 1, (size, size)).astype(np.float32), (0, 0), size / 60)
         img = img * (1.0 + 0.04 * grain[..., None])
     elif kind == "clutter":
-        blobs = rng.uniform(0, 1, (8, 8, 3)).astype(np.float32)
+        # Out-of-focus interior: muted tones around one random room colour, not a rainbow.
+        tone = rng.uniform(0.3, 0.8, size=3).astype(np.float32)
+        blobs = tone + rng.normal(0, 0.12, (8, 8, 3)).astype(np.float32) + rng.normal(0, 0.1, (8, 8, 1)).astype(np.float32)
         img = cv2.resize(blobs, (size, size), interpolation=cv2.INTER_CUBIC)
-        img = cv2.GaussianBlur(img, (0, 0), size / 25) * 0.7 + 0.15
+        img = cv2.GaussianBlur(img, (0, 0), size / 25)
     else:
         raise ValueError(f"unknown background {kind!r}; expected one of {', '.join(KINDS)}")
     return kind, (np.clip(img, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
