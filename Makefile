@@ -1,5 +1,8 @@
 # One command each: `make demo` runs the main job on the bundled sample, `make test` runs the tests.
 SHELL := /bin/bash
+.SHELLFLAGS := -o pipefail -ec
+# pip's machine-wide config names find-links folders that may be absent; their warnings are noise.
+QUIET_PIP := 2>&1 | { grep -v '^WARNING: Location' || true; }
 VENV ?= .venv
 PY := $(VENV)/bin/python
 export PYOPENGL_PLATFORM := egl
@@ -13,16 +16,16 @@ help:  ## list the targets
 $(VENV)/.installed: requirements.lock pyproject.toml package.json scripts/setup-system.sh
 	scripts/setup-system.sh
 	test -x $(PY) || python3 -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -r requirements.lock
-	$(PY) -m pip install -q --no-deps --no-build-isolation -e .
+	$(PY) -m pip install -q --upgrade pip $(QUIET_PIP)
+	$(PY) -m pip install -q -r requirements.lock $(QUIET_PIP)
+	$(PY) -m pip install -q --no-deps --no-build-isolation -e . $(QUIET_PIP)
 	npm ci --no-audit --no-fund --silent
 	touch $@
 
 setup: $(VENV)/.installed  ## install system packages, the venv (from the lock file) and npm tools
 
 setup-train: setup  ## add the training group (torch CPU wheel, onnx)
-	$(PY) -m pip install -q -r requirements-train.lock
+	$(PY) -m pip install -q -r requirements-train.lock $(QUIET_PIP)
 
 demo: setup  ## run the main job on the bundled sample
 	$(VENV)/bin/tmt demo --out out/demo

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from tmt.cli_args import positive_int as _positive
 from tmt.labels import CATEGORIES
 
 
@@ -15,13 +16,6 @@ def _build(args: argparse.Namespace) -> int:
     summary = build_dataset(config, args.out, progress=print_progress)
     print(json.dumps(summary, indent=2))
     return 0
-
-
-def _positive(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
