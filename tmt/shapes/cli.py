@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from collections import Counter
 from pathlib import Path
@@ -36,6 +37,29 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fam = sub.add_parser("families", help="list the structural families per category")
     fam.set_defaults(func=_families)
 
+    info = sub.add_parser("info", help="read a segmented GLB as the service would and list its parts")
+    info.add_argument("file", type=Path)
+    info.add_argument("--category", choices=CATEGORIES, default=None)
+    info.add_argument("--max-faces", type=int, default=500_000)
+    info.add_argument("--json", action="store_true", help="print JSON")
+    info.set_defaults(func=_info)
+
+
+def _info(args: argparse.Namespace) -> int:
+    """Bad files raise InputError, which the top-level CLI turns into a message and exit 2."""
+    from tmt.shapes import read_glb
+
+    shape = read_glb(args.file, category=args.category, max_faces=args.max_faces)
+    parts = [{"name": p.name, "label": p.label, "faces": len(p.mesh.faces)} for p in shape.parts]
+    summary = {"file": str(args.file), "category": shape.category, "faces": shape.face_count(), "parts": parts}
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"{args.file}: {shape.category}, {len(parts)} parts, {shape.face_count()} faces")
+        for p in parts:
+            print(f"  {p['name']:28s} {p['label']}  ({p['faces']} faces)")
+    return 0
+
 
 def _generate(args: argparse.Namespace) -> int:
     from tmt.shapes import FAMILIES, generate_shape, write_glb
@@ -43,11 +67,12 @@ def _generate(args: argparse.Namespace) -> int:
     if args.family is not None and args.family not in FAMILIES[args.category]:
         print(
             f"error: unknown {args.category} family {args.family!r}; "
-            f"choose from {', '.join(FAMILIES[args.category])}"
+            f"choose from {', '.join(FAMILIES[args.category])}",
+            file=sys.stderr,
         )
         return 2
     if args.count < 0:
-        print("error: --count must be >= 0")
+        print("error: --count must be >= 0", file=sys.stderr)
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
     records, families, labels = [], Counter(), Counter()
