@@ -24,17 +24,20 @@ $(VENV)/.installed: requirements.lock pyproject.toml package.json scripts/setup-
 
 setup: $(VENV)/.installed  ## install system packages, the venv (from the lock file) and npm tools
 
-setup-train: setup  ## add the training group (torch CPU wheel, onnx)
+$(VENV)/.installed-train: $(VENV)/.installed requirements-train.lock
 	$(PY) -m pip install -q -r requirements-train.lock $(QUIET_PIP)
+	touch $@
+
+setup-train: $(VENV)/.installed-train  ## add the training group (torch CPU wheel, onnx)
 
 demo: setup  ## run the main job on the bundled sample
 	$(VENV)/bin/tmt demo --out out/demo
 
-test: setup  ## run the test suite
+test: setup-train  ## run the test suite (the training smoke tests need torch)
 	$(PY) -m pytest -q
 
 lint:  ## ruff on the package and tests
-	$(VENV)/bin/ruff check tmt services api worker export tests
+	$(VENV)/bin/ruff check tmt training services api worker export tests
 
 bench: setup  ## world benchmarks: shapes/s, renders/s (JSON under out/bench/)
 	$(VENV)/bin/tmt bench shapes

@@ -15,6 +15,7 @@ _COMMAND_MODULES = (
     "tmt.data.cli",
     "tmt.bench.cli",
     "tmt.demo",
+    "training.cli",
 )
 
 

@@ -1,0 +1,1 @@
+"""Training code for the three networks; needs the ``train`` extra (torch, onnx)."""

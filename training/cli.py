@@ -1,0 +1,28 @@
+"""``tmt train NETWORK`` and ``tmt export NETWORK``: each network's package adds its own subcommand."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+
+NETWORKS = ("material", "pose", "translation")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    logging.getLogger("training").setLevel(logging.WARNING)
+    train = subparsers.add_parser("train", help="train the networks (needs the train extra: torch, onnx)")
+    train_sub = train.add_subparsers(dest="train_command", metavar="NETWORK", required=True)
+    export = subparsers.add_parser(
+        "export", help="export trained networks to ONNX with sidecar and golden files"
+    )
+    export_sub = export.add_subparsers(dest="export_command", metavar="NETWORK", required=True)
+    for name in NETWORKS:
+        try:
+            module = importlib.import_module(f"training.{name}.cli")
+        except ModuleNotFoundError as err:
+            if err.name != f"training.{name}.cli" and err.name != f"training.{name}":
+                raise
+            continue  # that network's package is not in this checkout yet
+        module.add_train_parser(train_sub)
+        module.add_export_parser(export_sub)
