@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from tmt.materials import CATEGORIES
+from tmt.vision.crop import MARGIN, crop_resize, object_box
 
 # RGB: ImageNet statistics (the convention the paper's backbone expects); mask channel {0, 1} -> {-1, 1}.
 NORM_MEAN = (0.485, 0.456, 0.406, 0.5)
@@ -53,36 +54,6 @@ def read_color(path: Path) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
-def square_box(mask: np.ndarray, padding: float) -> tuple[int, int, int]:
-    """Padded square around the nonzero pixels of ``mask`` (h, w); returns (x0, y0, side), may leave the image."""
-    ys, xs = np.nonzero(mask)
-    if len(xs) == 0:
-        h, w = mask.shape
-        return 0, 0, max(h, w)
-    x0, x1, y0, y1 = xs.min(), xs.max() + 1, ys.min(), ys.max() + 1
-    side = int(np.ceil(max(x1 - x0, y1 - y0) * (1.0 + 2.0 * padding)))
-    side = max(side, 2)
-    cx, cy = (x0 + x1) / 2.0, (y0 + y1) / 2.0
-    return int(np.floor(cx - side / 2.0)), int(np.floor(cy - side / 2.0)), side
-
-
-def crop_square(
-    image: np.ndarray, box: tuple[int, int, int], size: int, nearest: bool, fill: int = CROP_FILL
-):
-    """Cut ``box`` out of ``image`` (h, w[, c]), filling outside pixels, and resize to (size, size[, c])."""
-    x0, y0, side = box
-    h, w = image.shape[:2]
-    canvas = np.full((side, side, *image.shape[2:]), fill, dtype=image.dtype)
-    sx0, sy0, sx1, sy1 = max(x0, 0), max(y0, 0), min(x0 + side, w), min(y0 + side, h)
-    if sx1 > sx0 and sy1 > sy0:
-        canvas[sy0 - y0 : sy1 - y0, sx0 - x0 : sx1 - x0] = image[sy0:sy1, sx0:sx1]
-    if nearest:
-        interp = cv2.INTER_NEAREST
-    else:
-        interp = cv2.INTER_AREA if side > size else cv2.INTER_LINEAR
-    return cv2.resize(canvas, (size, size), interpolation=interp)
-
-
 def normalise(rgb: np.ndarray, part_mask: np.ndarray) -> np.ndarray:
     """(..., S, S, 3) uint8 or float in [0, 1] RGB and (..., S, S) mask -> (..., 4, S, S) float32 network input."""
     rgb = rgb.astype(np.float32) / 255.0 if rgb.dtype == np.uint8 else rgb.astype(np.float32)
@@ -108,16 +79,17 @@ def prepare_input(
     part_mask : (h, w) bool or uint8
         The selected part.
     object_mask : (h, w) bool or uint8, optional
-        The whole object; the crop is a square around it, padded by ``padding`` of its side on each side.
+        The whole object; the crop is a square around it, with ``padding`` of the square's side
+        left on each side (the framing of ``tmt.vision.crop``).
         Defaults to ``part_mask``.
 
     Returns
     -------
     (4, size, size) float32
     """
-    box = square_box(object_mask if object_mask is not None else part_mask, padding)
-    crop_rgb = crop_square(rgb, box, size, nearest=False)
-    crop_mask = crop_square((part_mask > 0).astype(np.uint8), box, size, nearest=True)
+    box = object_box(object_mask if object_mask is not None else part_mask, padding)
+    crop_rgb = crop_resize(rgb, box, size, fill=CROP_FILL)
+    crop_mask = crop_resize((part_mask > 0).astype(np.uint8), box, size, nearest=True)
     return normalise(crop_rgb, crop_mask)
 
 
@@ -146,7 +118,7 @@ class MaterialDataset(torch.utils.data.Dataset):
         *,
         input_size: int,
         min_part_pixels: int = 32,
-        padding: float = 0.08,
+        padding: float = MARGIN,
         augment: bool = False,
         jitter: float = 0.05,
         seed: int = 0,
@@ -178,8 +150,8 @@ class MaterialDataset(torch.utils.data.Dataset):
                 mask = cv2.imread(str(shape_dir / f"{stem}_mask.png"), cv2.IMREAD_UNCHANGED)
                 if label is None or mask is None or not mask.any():
                     continue
-                box = square_box(mask, padding)
-                crop_label = crop_square(label, box, input_size, nearest=True)
+                box = object_box(mask, padding)
+                crop_label = crop_resize(label, box, input_size, nearest=True)
                 ids, counts = np.unique(label, return_counts=True)
                 view_samples = []
                 for label_id, count in zip(ids.tolist(), counts.tolist()):
@@ -195,7 +167,7 @@ class MaterialDataset(torch.utils.data.Dataset):
                 if not view_samples:
                     continue
                 self.samples += view_samples
-                rgbs.append(crop_square(read_color(color_path), box, input_size, nearest=False))
+                rgbs.append(crop_resize(read_color(color_path), box, input_size, fill=CROP_FILL))
                 labels.append(crop_label)
                 self.view_names.append(f"{shape_id}/{stem}")
         s = input_size

@@ -156,8 +156,8 @@ def export(
         "preprocessing": {
             "cutout": f"RGBA cut-outs are composited over ({CUTOUT_FILL}, {CUTOUT_FILL}, {CUTOUT_FILL}) first",
             "crop": (
-                f"square around the object mask's bounding box, its side max(w, h) * (1 + 2 * {config.padding}), "
-                f"centred on the box; pixels outside the image are {CROP_FILL}"
+                f"tmt.vision.crop.object_box: a square around the object mask's bounding box, its side "
+                f"max(w, h) / (1 - 2 * {config.padding}), centred on the box; pixels outside the image are {CROP_FILL}"
             ),
             "resize": "RGB with cv2 INTER_AREA when shrinking, INTER_LINEAR when enlarging; the mask with nearest",
             "padding": config.padding,

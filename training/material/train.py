@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from tmt.vision.crop import MARGIN
 from training.common import RunLog, load_checkpoint, save_checkpoint, seed_everything, set_threads, write_json
 from training.material.dataset import NORM_MEAN, NORM_STD, MaterialDataset
 from training.material.losses import (
@@ -79,7 +80,7 @@ class TrainConfig:
     triplets_per_reference: int = 8
     max_batch_triplets: int = 4096
     min_part_pixels: int = 32
-    padding: float = 0.08
+    padding: float = MARGIN  # the framing of tmt.vision.crop, shared with inference
     jitter: float = 0.05
     checkpoint_every: int = 200
     eval_every: int = 0  # 0: evaluate on the test split only at the end
