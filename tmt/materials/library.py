@@ -74,14 +74,20 @@ class Library:
             raise KeyError(f"unknown category {category!r}; expected one of {CATEGORIES}")
         return [s for s in self.specs if s.category == category]
 
-    def _paths(self, material_id: int) -> list[Path]:
+    def map_paths(self, material_id: int) -> list[Path]:
+        """Cache files of a material: base colour, metallic-roughness, normal PNGs (may not exist yet)."""
         return [self.maps_dir / f"{material_id}_{k}.png" for k, _ in _MAP_KEYS]
 
     def _load(self, material_id: int) -> MaterialMaps | None:
-        paths = self._paths(material_id)
+        paths = self.map_paths(material_id)
         if not all(p.exists() for p in paths):
             return None
-        arrays = [np.asarray(Image.open(p).convert("RGB")) for p in paths]
+        try:
+            arrays = [np.asarray(Image.open(p).convert("RGB")) for p in paths]
+        except (OSError, ValueError):  # a damaged cache file (a crash mid-write elsewhere): synthesise again
+            return None
+        if any(a.shape != (self.map_size, self.map_size, 3) for a in arrays):
+            return None
         return MaterialMaps(*arrays)
 
     def maps(self, material_id: int) -> MaterialMaps:
@@ -97,7 +103,7 @@ class Library:
             return cached
         maps = synthesize(self.specs[material_id], self.map_size)
         self.maps_dir.mkdir(parents=True, exist_ok=True)
-        for path, (_, attr) in zip(self._paths(material_id), _MAP_KEYS):
+        for path, (_, attr) in zip(self.map_paths(material_id), _MAP_KEYS):
             _write_png_atomic(path, getattr(maps, attr))
         return maps
 
@@ -112,7 +118,7 @@ class Library:
         t0 = time.perf_counter()
         made = 0
         for k, spec in enumerate(self.specs):
-            if not all(p.exists() for p in self._paths(spec.id)):
+            if not all(p.exists() for p in self.map_paths(spec.id)):
                 self.maps(spec.id)
                 made += 1
             if progress:

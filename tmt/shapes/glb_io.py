@@ -443,7 +443,8 @@ def read_glb(path: str | Path, *, category: str | None = None, max_faces: int = 
     node's ``extras.part_label`` if that resolves in the category's vocabulary, else its node (or mesh)
     name resolved with ``Vocabulary.resolve``, else the category root label (the name is kept). A file
     that is one unlabelled mesh is split into connected components named ``component_<k>``. Parts keep
-    the file's UVs (TEXCOORD_0) or get box-projected metric UVs.
+    the file's UVs (TEXCOORD_0) or get box-projected metric UVs. ``Part.transform`` is the part's node
+    world matrix (4, 4) float64 (split components share their node's), so a writer can keep the layout.
 
     Raises
     ------
@@ -515,21 +516,22 @@ def _read(src: str, p: Path, data: bytes, category: str | None, max_faces: int) 
         used.add(name)
         hint = _extras(node).get("part_label")
         names = [x for x in (node.get("name"), mesh_name) if isinstance(x, str)]
-        entries.append((name, hint if isinstance(hint, str) else None, names, mesh))
+        entries.append((name, hint if isinstance(hint, str) else None, names, mesh, world))
     if not entries:
         raise d.fail("shape_empty", "the meshes hold no triangles")
 
     cat = _pick_category(d, [n for e in entries for n in e[2]], [e[1] for e in entries if e[1]], category)
     vocab = vocabulary(cat)
     parts = []
-    for name, hint, names, mesh in entries:
+    for name, hint, names, mesh, world in entries:
         label = next((lab for lab in map(vocab.resolve, [hint] * bool(hint) + names) if lab), cat)
-        parts.append(Part(name, label, mesh))
+        parts.append(Part(name, label, mesh, transform=world))
     if len(parts) == 1 and parts[0].label == cat:
         pieces = _components(parts[0].mesh)
         if len(pieces) > 1:
+            world = parts[0].transform
             parts = [
-                Part(f"component_{k}", cat, m if has_uv(m) else box_project_uv(m))
+                Part(f"component_{k}", cat, m if has_uv(m) else box_project_uv(m), transform=world)
                 for k, m in enumerate(pieces)
             ]
     roots = [n for n in d.list("nodes") if isinstance(n, dict) and "category" in _extras(n)]

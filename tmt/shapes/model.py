@@ -14,12 +14,15 @@ class Part:
 
     ``name`` is unique within the shape (``leg_2``); ``label`` is a full PartNet path from
     ``tmt.labels.vocabulary(category)`` (a leaf for generated shapes); ``mesh`` is in metres with outward
-    normals, and ``mesh.visual.uv`` holds metric UVs (n, 2).
+    normals, and ``mesh.visual.uv`` holds metric UVs (n, 2). ``transform`` is the (4, 4) float64 world
+    matrix of the node the part was read from (None for generated shapes); the mesh is already in world
+    coordinates, the matrix only lets a writer keep the input's node layout.
     """
 
     name: str
     label: str
     mesh: trimesh.Trimesh
+    transform: np.ndarray | None = field(default=None, compare=False)
 
 
 @dataclass

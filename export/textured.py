@@ -1,0 +1,360 @@
+"""The textured result GLB: a part-segmented shape with library PBR materials and ranked alternatives.
+
+Layout (glTF 2.0, one scene):
+
+* a root node named after the shape (``extras = {"category", "family"}``) whose children are the parts:
+  node and mesh named after the part, ``extras = {"part_label": label}``, and the input's node world
+  matrix when ``Part.transform`` is set (the mesh is then written in that node's local coordinates);
+* one triangle primitive per part: POSITION, NORMAL, TANGENT, TEXCOORD_0 in metres (stored as
+  ``t = 1 - v`` like :mod:`tmt.shapes.glb_io`), indices;
+* one material per distinct library material (chosen or alternative), named after it, with base colour,
+  metallic-roughness and normal textures (PNG, embedded once each) tiled at the material's physical size
+  by ``KHR_texture_transform`` (``scale = 1 / tile_size_m``), ``KHR_materials_sheen`` for fabrics and
+  ``KHR_materials_clearcoat`` where the spec has a clear coat, ``extras = {"material_id", "category"}``;
+* ``KHR_materials_variants``: variant ``k`` is every part's rank-``k`` material (0 = the chosen one,
+  which is also each primitive's default ``material``).
+
+Encoded PNGs are kept in a small per-process LRU keyed by material, so a worker that exports many
+results re-encodes only materials it has not used recently.
+"""
+
+from __future__ import annotations
+
+import io
+import threading
+from collections import OrderedDict
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from PIL import Image
+
+from export.glb import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, GlbBuilder
+from export.tangents import vertex_tangents
+from tmt.materials import Library, MaterialSpec
+from tmt.shapes.model import Part, Shape
+from tmt.shapes.primitives import shading_normals
+from tmt.shapes.uv import box_project_uv, has_uv
+
+__all__ = ["PartMaterials", "clear_png_cache", "encoded_maps", "textured_glb", "write_textured_glb"]
+
+# REPEAT wrapping (the glTF default, written out for readers that want it explicit) with mipmaps.
+SAMPLER = {"magFilter": 9729, "minFilter": 9987, "wrapS": 10497, "wrapT": 10497}
+PNG_COMPRESS_LEVEL = 1  # zlib level: ~2x faster than the default (6) for ~10 % larger maps
+PNG_CACHE_SIZE = 128  # materials (3 PNGs each, ~0.25 MB for 256² maps): ~30 MB at most
+
+_png_cache: OrderedDict[tuple[str, int, int], tuple[bytes, bytes, bytes]] = OrderedDict()
+_png_lock = threading.Lock()
+
+
+@dataclass
+class PartMaterials:
+    """A part's chosen library material and its ranked alternatives (best first)."""
+
+    material_id: int
+    alternatives: list[int] = field(default_factory=list)
+
+    def ranked(self) -> list[int]:
+        """``[material_id, *alternatives]``: the material of each variant rank."""
+        return [int(self.material_id), *(int(a) for a in self.alternatives)]
+
+
+# ---------------------------------------------------------------------------------------------- images
+
+
+def _png(image: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    Image.fromarray(image).save(buf, format="PNG", compress_level=PNG_COMPRESS_LEVEL)
+    return buf.getvalue()
+
+
+def _cached_pngs(library: Library, material_id: int) -> tuple[bytes, bytes, bytes] | None:
+    """The library's own disk-cache PNGs of a material (base, mr, normal), if it has them all.
+
+    Reading them is ~100x cheaper than decoding and re-encoding; a partial cache falls back to encoding.
+    """
+    try:
+        paths = library.map_paths(material_id)
+        if len(paths) != 3:
+            return None
+        data = tuple(Path(p).read_bytes() for p in paths)
+    except OSError:
+        return None
+    if not all(d.startswith(b"\x89PNG\r\n\x1a\n") for d in data):
+        return None
+    return data  # type: ignore[return-value]
+
+
+def encoded_maps(library: Library, material_id: int) -> tuple[bytes, bytes, bytes]:
+    """PNG bytes of a material's base colour, metallic-roughness and normal maps (LRU cached).
+
+    The bytes are the library's disk-cache files when present (synthesising them on a miss), else the
+    maps encoded at ``PNG_COMPRESS_LEVEL``. The key includes the library's spec hash and map size, so
+    two libraries never share entries.
+    """
+    mid = int(material_id)
+    key = (library.spec_sha, library.map_size, mid)
+    with _png_lock:
+        hit = _png_cache.get(key)
+        if hit is not None:
+            _png_cache.move_to_end(key)
+            return hit
+    pngs = _cached_pngs(library, mid)
+    if pngs is None:
+        maps = library.maps(mid)  # synthesises and fills the disk cache on a miss
+        pngs = _cached_pngs(library, mid) or (
+            _png(maps.base_color),
+            _png(maps.metallic_roughness),
+            _png(maps.normal),
+        )
+    with _png_lock:
+        _png_cache[key] = pngs
+        _png_cache.move_to_end(key)
+        while len(_png_cache) > PNG_CACHE_SIZE:
+            _png_cache.popitem(last=False)
+    return pngs
+
+
+def clear_png_cache() -> None:
+    """Forget every cached PNG (tests, or a worker that swaps libraries)."""
+    with _png_lock:
+        _png_cache.clear()
+
+
+# ---------------------------------------------------------------------------------------------- materials
+
+
+def _texture_info(texture: int, scale: float) -> dict[str, Any]:
+    return {"index": texture, "extensions": {"KHR_texture_transform": {"scale": [scale, scale]}}}
+
+
+def _material(spec: MaterialSpec, textures: tuple[int, int, int]) -> tuple[dict[str, Any], set[str]]:
+    """The glTF material of ``spec`` and the extensions it uses."""
+    scale = 1.0 / float(spec.tile_size_m)
+    base, mr, normal = textures
+    mat: dict[str, Any] = {
+        "name": spec.name,
+        "pbrMetallicRoughness": {
+            "baseColorFactor": [1.0, 1.0, 1.0, 1.0],
+            "baseColorTexture": _texture_info(base, scale),
+            "metallicFactor": 1.0,
+            "roughnessFactor": 1.0,
+            "metallicRoughnessTexture": _texture_info(mr, scale),
+        },
+        "normalTexture": _texture_info(normal, scale),
+        "extras": {"material_id": int(spec.id), "category": spec.category},
+    }
+    used = {"KHR_texture_transform"}
+    ext: dict[str, Any] = {}
+    if spec.sheen:
+        ext["KHR_materials_sheen"] = {
+            "sheenColorFactor": [float(c) for c in spec.sheen["color"]],
+            "sheenRoughnessFactor": float(spec.sheen["roughness"]),
+        }
+    if spec.clearcoat:
+        ext["KHR_materials_clearcoat"] = {
+            "clearcoatFactor": float(spec.clearcoat["factor"]),
+            "clearcoatRoughnessFactor": float(spec.clearcoat["roughness"]),
+        }
+    if ext:
+        mat["extensions"] = ext
+        used |= set(ext)
+    return mat, used
+
+
+def _add_materials(b: GlbBuilder, library: Library, ids: list[int]) -> tuple[dict[int, int], set[str]]:
+    """Add one material (3 images, 3 textures) per id; return {material id: glTF index}, extensions."""
+    sampler = b.add_sampler(SAMPLER)
+    index, used = {}, set()
+    for mid in ids:
+        spec = library.specs[mid]
+        pngs = encoded_maps(library, mid)
+        textures = tuple(
+            b.add_texture(b.add_image(data, "image/png", name=f"{spec.name}_{kind}"), sampler)
+            for kind, data in zip(("base_color", "metallic_roughness", "normal"), pngs)
+        )
+        mat, ext = _material(spec, textures)  # type: ignore[arg-type]
+        index[mid] = b.add_material(mat)
+        used |= ext
+    return index, used
+
+
+# ---------------------------------------------------------------------------------------------- geometry
+
+
+def _node_matrix(transform: np.ndarray | None) -> np.ndarray | None:
+    """``transform`` if it is a usable glTF node matrix (finite, affine, T*R*S, invertible), else None.
+
+    glTF requires a node matrix to decompose into translation, rotation and scale; a world matrix
+    composed from a sheared hierarchy does not, and such a part is written in world coordinates instead.
+    """
+    if transform is None:
+        return None
+    m = np.asarray(transform, dtype=np.float64)
+    if m.shape != (4, 4) or not np.isfinite(m).all() or np.array_equal(m, np.eye(4)):
+        return None
+    if not np.allclose(m[3], (0.0, 0.0, 0.0, 1.0)):
+        return None
+    a = m[:3, :3]
+    gram = a.T @ a  # diagonal (the squared scales) exactly when a = R @ S
+    scale2 = np.diag(gram)
+    if scale2.min() <= 1e-12 * max(scale2.max(), 1e-300):
+        return None
+    off = gram - np.diag(scale2)
+    if np.abs(off).max() > 1e-6 * scale2.max():
+        return None
+    return m
+
+
+def _primitive_arrays(part: Part, matrix: np.ndarray | None) -> dict[str, np.ndarray]:
+    """float32/uint arrays of a part's primitive, in the node's local frame when ``matrix`` is set."""
+    mesh = part.mesh if has_uv(part.mesh) else box_project_uv(part.mesh)
+    verts = np.asarray(mesh.vertices, dtype=np.float64)
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    if len(faces) == 0:
+        raise ValueError(f"part {part.name!r} has no faces")
+    normals = shading_normals(mesh)  # in world space, where crease angles are meant
+    uv = np.asarray(mesh.visual.uv, dtype=np.float64)
+    if matrix is not None:
+        inv = np.linalg.inv(matrix)
+        verts = verts @ inv[:3, :3].T + inv[:3, 3]
+        normals = normals @ matrix[:3, :3]  # covectors: n_local = A^T n_world
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        if np.linalg.det(matrix[:3, :3]) < 0:  # the reader flips a mirroring node's faces; undo it
+            faces = faces[:, ::-1]
+    tangents = vertex_tangents(verts, faces, uv, normals)
+    n32 = normals.astype(np.float32)
+    n32 /= np.linalg.norm(n32, axis=1, keepdims=True)  # unit after the float32 cast
+    t32 = tangents.astype(np.float32)
+    t32[:, :3] /= np.linalg.norm(t32[:, :3], axis=1, keepdims=True)
+    tex = np.column_stack([uv[:, 0], 1.0 - uv[:, 1]]).astype(np.float32)
+    # uint16 when it fits; 65535 is the primitive-restart value, so it must stay unused
+    itype = np.uint16 if len(verts) < 65535 else np.uint32
+    return {
+        "POSITION": verts.astype(np.float32),
+        "NORMAL": n32,
+        "TANGENT": t32,
+        "TEXCOORD_0": tex,
+        "indices": faces.astype(itype).ravel(),
+    }
+
+
+def _mappings(ranked: list[int], index: dict[int, int]) -> list[dict[str, Any]]:
+    """KHR_materials_variants mappings: one per distinct material, listing the ranks that use it."""
+    by_material: dict[int, list[int]] = {}
+    for rank, mid in enumerate(ranked):
+        by_material.setdefault(index[mid], []).append(rank)
+    return [{"material": m, "variants": ranks} for m, ranks in by_material.items()]
+
+
+# ---------------------------------------------------------------------------------------------- writing
+
+
+class _Builder(GlbBuilder):
+    """GlbBuilder with root-level ``extensions`` (for KHR_materials_variants' variant list)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.root_extensions: dict[str, Any] = {}
+
+    def to_json(self) -> dict[str, Any]:
+        doc = super().to_json()
+        if self.root_extensions:
+            doc["extensions"] = self.root_extensions
+        return doc
+
+
+def _check(shape: Shape, materials: Sequence[PartMaterials], library: Library) -> list[list[int]]:
+    if len(materials) != len(shape.parts):
+        raise ValueError(f"{len(materials)} material entries for {len(shape.parts)} parts")
+    ranked = [m.ranked() for m in materials]
+    bad = sorted({i for r in ranked for i in r if not 0 <= i < len(library.specs)})
+    if bad:
+        raise ValueError(f"material ids {bad} are not in the library (0..{len(library.specs) - 1})")
+    return ranked
+
+
+def textured_glb(
+    shape: Shape,
+    materials: Sequence[PartMaterials],
+    library: Library,
+    *,
+    variant_names: Sequence[str] | None = None,
+) -> bytes:
+    """The GLB bytes of ``shape`` with its parts' library materials and variants (deterministic).
+
+    Parameters
+    ----------
+    shape : Shape
+        Parts in world coordinates; ``Part.transform`` (4, 4) float64, when set, is kept as the node matrix.
+    materials : one PartMaterials per part, in ``shape.parts`` order
+    library : Library
+        Source of specs and maps (``library.specs[i]``, ``library.maps(i)``).
+    variant_names : names of the variants by rank; default ``"best", "alternative 1", ...``.
+        Needs at least as many names as the longest ranking; extra names are ignored.
+
+    Raises
+    ------
+    ValueError
+        on a materials/parts count mismatch, an unknown material id, too few variant names or a part
+        without faces.
+    """
+    ranked = _check(shape, materials, library)
+    n_ranks = max((len(r) for r in ranked), default=1)
+    default = ["best", *(f"alternative {k}" for k in range(1, n_ranks))]
+    names = default if variant_names is None else list(variant_names)
+    if len(names) < n_ranks:
+        raise ValueError(f"{len(names)} variant names for {n_ranks} ranks")
+
+    b = _Builder()
+    used_ids = list(dict.fromkeys(i for r in ranked for i in r))  # first-use order: deterministic
+    index, used = _add_materials(b, library, used_ids)
+    children = []
+    for part, ranks in zip(shape.parts, ranked):
+        matrix = _node_matrix(part.transform)
+        arrays = _primitive_arrays(part, matrix)
+        attrs = {
+            key: b.add_accessor(arrays[key], target=ARRAY_BUFFER, bounds=key == "POSITION")
+            for key in ("POSITION", "NORMAL", "TANGENT", "TEXCOORD_0")
+        }
+        prim = {
+            "attributes": attrs,
+            "indices": b.add_accessor(arrays["indices"], target=ELEMENT_ARRAY_BUFFER),
+            "mode": 4,
+            "material": index[ranks[0]],
+            "extensions": {"KHR_materials_variants": {"mappings": _mappings(ranks, index)}},
+        }
+        mesh = b.add_mesh(part.name, [prim])
+        children.append(
+            b.add_node(
+                part.name,
+                mesh=mesh,
+                extras={"part_label": part.label},
+                matrix=None if matrix is None else matrix.T.ravel(),  # glTF is column-major
+            )
+        )
+    root = b.add_node(
+        shape.name, children=children, extras={"category": shape.category, "family": shape.family}
+    )
+    b.add_scene([root], name=shape.name)
+    b.root_extensions["KHR_materials_variants"] = {"variants": [{"name": str(n)} for n in names[:n_ranks]]}
+    for ext in used | {"KHR_materials_variants"}:
+        b.use_extension(ext)
+    return b.to_bytes()
+
+
+def write_textured_glb(
+    shape: Shape,
+    materials: Sequence[PartMaterials],
+    library: Library,
+    path: str | Path | None = None,
+    *,
+    variant_names: Sequence[str] | None = None,
+) -> bytes:
+    """Write :func:`textured_glb` of the arguments to ``path`` (skipped when None); return the bytes."""
+    data = textured_glb(shape, materials, library, variant_names=variant_names)
+    if path is not None:
+        Path(path).write_bytes(data)
+    return data

@@ -1,0 +1,107 @@
+"""Material assignment from the two (colour, segmentation) pairs (paper section 4.3).
+
+A part whose label appears in the translated segmentation P̂_s takes the prediction made on
+the exemplar pair (P_c, P̂_s), averaged over its sub-regions weighted by area; a part the
+exemplar lacks takes the prediction made on the projection pair (Ô_c, O_s). A part hidden
+in the projection as well inherits from a visible part with the same label, else the same
+material group (legs with legs, frame with frame), else the whole object's mean, so every
+part gets a material.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tmt.data.assign import material_group
+
+EXEMPLAR_PAIR = "exemplar_pair"
+PROJECTION_PAIR = "projection_pair"
+
+
+@dataclass
+class RegionPrediction:
+    """Material probabilities for one image region: ``probs`` (n_materials,), ``area`` in pixels."""
+
+    probs: np.ndarray
+    area: int
+
+
+@dataclass
+class PartAssignment:
+    name: str
+    label: str
+    material_id: int
+    confidence: float
+    source: str
+    alternatives: list[tuple[int, float]]  # (material id, score), best first, the chosen one excluded
+    probs: np.ndarray = field(repr=False)
+    inherited_from: str | None = None
+
+
+def _weighted(regions: list[RegionPrediction]) -> np.ndarray:
+    areas = np.array([r.area for r in regions], dtype=np.float64)
+    probs = np.stack([r.probs for r in regions])  # (R, M)
+    return (probs * areas[:, None]).sum(0) / areas.sum()
+
+
+def assign_parts(
+    category: str,
+    parts: list[tuple[str, str]],
+    exemplar_regions: dict[str, list[RegionPrediction]],
+    projection_regions: dict[int, list[RegionPrediction]],
+    *,
+    top_k: int = 3,
+) -> list[PartAssignment]:
+    """Choose a material for every part.
+
+    Parameters
+    ----------
+    parts : (name, label path) per part, in the shape's order.
+    exemplar_regions : label path -> predictions on the exemplar pair's sub-regions of that label.
+    projection_regions : part index -> predictions on the projection pair for that part's mask.
+    """
+    chosen: list[tuple[np.ndarray, str] | None] = []
+    for index, (_, label) in enumerate(parts):
+        if exemplar_regions.get(label):
+            chosen.append((_weighted(exemplar_regions[label]), EXEMPLAR_PAIR))
+        elif projection_regions.get(index):
+            chosen.append((_weighted(projection_regions[index]), PROJECTION_PAIR))
+        else:
+            chosen.append(None)
+
+    inherited: dict[int, int] = {}
+    for index, entry in enumerate(chosen):
+        if entry is not None:
+            continue
+        label = parts[index][1]
+        group = material_group(category, label)
+        donors = [j for j, e in enumerate(chosen) if e is not None and parts[j][1] == label]
+        donors = donors or [j for j, e in enumerate(chosen) if e is not None and material_group(category, parts[j][1]) == group]
+        if donors:
+            inherited[index] = donors[0]
+    visible = [e for e in chosen if e is not None]
+    if not visible:
+        raise ValueError("no part received a prediction: the projection and the exemplar share no pixels")
+    fallback = (np.mean([e[0] for e in visible], axis=0), PROJECTION_PAIR)
+
+    out = []
+    for index, (name, label) in enumerate(parts):
+        donor = inherited.get(index)
+        entry = chosen[index] or (chosen[donor] if donor is not None else fallback)
+        probs, source = entry
+        ranked = np.argsort(-probs, kind="stable")[: top_k + 1]
+        out.append(
+            PartAssignment(
+                name=name,
+                label=label,
+                material_id=int(ranked[0]),
+                confidence=float(probs[ranked[0]]),
+                source=source,
+                alternatives=[(int(m), float(probs[m])) for m in ranked[1:]],
+                probs=probs,
+                inherited_from=parts[donor][0] if donor is not None and chosen[index] is None else None,
+            )
+        )
+    return out

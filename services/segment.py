@@ -1,0 +1,194 @@
+"""Separating the object from its background in a photo without an alpha cut-out.
+
+In-the-wild product photos are mostly shot on white or plain backdrops, with the object
+framed inside the picture, so the image border is a good sample of the background:
+
+1. Work on a copy whose longest side is ``WORK_SIDE`` px (GrabCut's cost grows with the pixels).
+2. Cluster the border's colours (CIELAB) into a few modes: a backdrop's gradient, or a wall
+   and a floor. Modes with little support are dropped: they are most likely the object
+   where it touches the frame, not the background.
+3. A pixel's distance to the nearest mode, thresholded relative to the border's own spread,
+   gives a first foreground; a small opening removes specks.
+4. GrabCut refines it, seeded from that: the border is definite background, clear
+   foreground definite foreground, the rest probable either way.
+5. Keep the connected components that hold most of the foreground, fill only tiny holes
+   (furniture has real holes between legs and slats), and upscale the mask smoothly.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+WORK_SIDE = 320  # longest side of the working copy
+BORDER = 0.02  # width of the border strip sampled as background, as a share of the longest side
+MODES = 6  # colour modes of the background model
+MIN_MODE_SHARE = 0.04  # border modes below this share of the border are not trusted as background
+L_WEIGHT = 0.5  # lightness matters less than chroma: backdrops fall off in brightness, not in hue
+MIN_THRESHOLD = 7.0  # CIELAB units: below this a pixel is never foreground on colour alone
+SURE_FACTOR = 2.5  # distance above SURE_FACTOR * threshold seeds GrabCut as definite foreground
+BUSY_THRESHOLD = 14.0  # a colour threshold above this means a busy background (clutter, not a backdrop)
+MIN_DETAIL = 1.5  # high-pass energy (CIELAB units) that always counts as detail
+DETAIL_FACTOR = 3.0  # detail above this multiple of the border's own is the object's
+GRABCUT_ITERS = 2
+CROP_PAD = 0.06  # background margin around the rough foreground that GrabCut sees, share of the side
+KEEP_SHARE = 0.02  # components under this share of the largest one are specks
+HOLE_SHARE = 0.0005  # holes under this share of the image are noise inside the object, filled
+
+
+def _lab(rgb: np.ndarray) -> np.ndarray:
+    """(h, w, 3) uint8 sRGB -> (h, w, 3) float32 CIELAB with L scaled by ``L_WEIGHT``."""
+    lab = cv2.cvtColor(rgb.astype(np.float32) / 255.0, cv2.COLOR_RGB2LAB)
+    lab[..., 0] *= L_WEIGHT
+    return lab
+
+
+def _detail(lab: np.ndarray) -> np.ndarray:
+    """(h, w) float32 local high-frequency energy: the sharp object against an out-of-focus background."""
+    high = np.abs(lab - cv2.GaussianBlur(lab, (0, 0), 3.0)).sum(-1)
+    return cv2.GaussianBlur(high, (0, 0), 2.0)
+
+
+def _border_mask(h: int, w: int, width: int) -> np.ndarray:
+    border = np.zeros((h, w), bool)
+    border[:width], border[-width:], border[:, :width], border[:, -width:] = True, True, True, True
+    return border
+
+
+def _distance_to_blends(lab: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """(h, w) distance of every pixel to the nearest mode or blend of two modes.
+
+    Blends matter: a soft horizon between wall and floor, or a backdrop's gradient, passes
+    through colours between two modes that are as much background as the modes themselves.
+    """
+    m = len(centres)
+    i, j = np.triu_indices(m, k=0)  # pairs (i, i) are the modes themselves
+    start, direction = centres[i], centres[j] - centres[i]  # (p, 3)
+    length2 = np.maximum((direction**2).sum(-1), 1e-6)  # (p,)
+    pixels = lab.reshape(-1, 1, 3)  # (n, 1, 3)
+    t = np.clip(((pixels - start) * direction).sum(-1) / length2, 0.0, 1.0)  # (n, p)
+    nearest = start + t[..., None] * direction  # (n, p, 3)
+    distance = np.sqrt(((pixels - nearest) ** 2).sum(-1)).min(-1)  # (n,)
+    return distance.reshape(lab.shape[:2])
+
+
+def _background_distance(lab: np.ndarray, border: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Distance of every pixel to the border's colour modes.
+
+    Returns
+    -------
+    distance : (h, w) float32
+        CIELAB distance (weighted L) to the nearest trusted mode.
+    trusted : (h, w) bool
+        Border pixels that belong to a trusted mode (definite background).
+    threshold : float
+        Foreground threshold on ``distance``.
+    """
+    samples = lab[border]  # (n, 3)
+    k = min(MODES, len(samples))
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.5)
+    _, labels, centres = cv2.kmeans(samples, k, None, criteria, 2, cv2.KMEANS_PP_CENTERS)
+    labels = labels.ravel()
+    share = np.bincount(labels, minlength=k) / len(labels)
+    keep = share >= MIN_MODE_SHARE
+    centres = centres[keep]  # (m, 3)
+    distance = _distance_to_blends(lab, centres)
+    trusted = np.zeros_like(border)
+    trusted[border] = keep[labels]
+    spread = float(np.percentile(distance[trusted], 95)) if trusted.any() else 0.0
+    threshold = max(MIN_THRESHOLD, 2.0 * spread)
+    return distance.astype(np.float32), trusted, threshold
+
+
+def _keep_main_components(mask: np.ndarray) -> np.ndarray:
+    """Drop specks: components under ``KEEP_SHARE`` of the largest. Thin legs that stay attached survive."""
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    if count <= 1:
+        return mask
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    keep = np.concatenate([[False], areas >= KEEP_SHARE * areas.max()])
+    return keep[labels]
+
+
+def _fill_holes(mask: np.ndarray, max_share: float = 1.0) -> np.ndarray:
+    """Fill background islands smaller than ``max_share`` of the image that do not touch the border."""
+    inverse = (~mask).astype(np.uint8)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(inverse, connectivity=4)
+    if count <= 1:
+        return mask
+    h, w = mask.shape
+    x, y, bw, bh, area = (stats[1:, i] for i in range(5))
+    inside = (x > 0) & (y > 0) & (x + bw < w) & (y + bh < h)
+    fill = np.concatenate([[False], inside & (area < max_share * h * w)])
+    return mask | fill[labels]
+
+
+def _grabcut(rgb: np.ndarray, rough: np.ndarray, sure: np.ndarray, background: np.ndarray) -> np.ndarray:
+    """Refine ``rough`` with GrabCut inside its bounding box plus a margin of background.
+
+    rgb : (h, w, 3) uint8; rough, sure, background : (h, w) bool seeds (probable and definite
+    foreground, definite background) -> (h, w) bool. Outside the window everything is
+    background already; leaving it out roughly halves GrabCut's time on a typical framing.
+    """
+    h, w = rough.shape
+    ys, xs = np.nonzero(rough)
+    pad = max(8, round(CROP_PAD * max(h, w))) if CROP_PAD else max(h, w)
+    y0, y1 = max(0, ys.min() - pad), min(h, ys.max() + 1 + pad)
+    x0, x1 = max(0, xs.min() - pad), min(w, xs.max() + 1 + pad)
+    window = (slice(y0, y1), slice(x0, x1))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
+    sure = cv2.erode(sure.astype(np.uint8), kernel).astype(bool) & rough
+    seeds = np.where(rough, cv2.GC_PR_FGD, cv2.GC_PR_BGD).astype(np.uint8)
+    seeds[sure] = cv2.GC_FGD
+    seeds[background] = cv2.GC_BGD
+    # The window's own edge is background: it lies ``pad`` outside the rough foreground.
+    if CROP_PAD:
+        seeds[y0, :], seeds[y1 - 1, :], seeds[:, x0], seeds[:, x1 - 1] = (cv2.GC_BGD,) * 4
+    seeds = np.ascontiguousarray(seeds[window])
+    image = np.ascontiguousarray(cv2.cvtColor(rgb[window], cv2.COLOR_RGB2BGR))
+    bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+    try:
+        cv2.grabCut(image, seeds, None, bgd, fgd, GRABCUT_ITERS, cv2.GC_INIT_WITH_MASK)
+    except cv2.error:  # GrabCut needs samples of both kinds; the rough mask is the best there is
+        return rough
+    mask = np.zeros((h, w), bool)
+    mask[window] = (seeds == cv2.GC_FGD) | (seeds == cv2.GC_PR_FGD)
+    return mask
+
+
+def separate_background(rgb: np.ndarray) -> np.ndarray:
+    """Object mask of a photo on a plain-ish background.
+
+    rgb : (h, w, 3) uint8 sRGB -> (h, w) bool, True on the object.
+    """
+    h, w = rgb.shape[:2]
+    scale = min(1.0, WORK_SIDE / max(h, w))
+    sh, sw = max(1, round(h * scale)), max(1, round(w * scale))
+    small = cv2.resize(rgb, (sw, sh), interpolation=cv2.INTER_AREA) if scale < 1.0 else rgb
+    # A light blur so JPEG noise and fabric texture do not read as edges of the object.
+    lab = _lab(cv2.GaussianBlur(small, (0, 0), 1.0))
+    border = _border_mask(sh, sw, max(2, round(BORDER * max(sh, sw))))
+    distance, trusted, threshold = _background_distance(lab, border)
+
+    rough = distance > threshold
+    busy = threshold > BUSY_THRESHOLD
+    if busy:
+        # A busy (out-of-focus) background: colour alone misses object parts that share its tones,
+        # so the sharp detail of the object counts too, and the seed's holes are filled: GrabCut
+        # gives back the holes whose colours are the background's.
+        detail = _detail(lab)
+        detail_threshold = max(MIN_DETAIL, DETAIL_FACTOR * float(np.percentile(detail[border], 95)))
+        rough |= detail > detail_threshold
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
+    rough = cv2.morphologyEx(rough.astype(np.uint8), cv2.MORPH_OPEN, kernel).astype(bool)
+    if rough.sum() < 0.002 * sh * sw:
+        return np.zeros((h, w), bool)
+    if busy:
+        rough = _fill_holes(rough)
+
+    mask = _grabcut(small, rough, distance > SURE_FACTOR * threshold, trusted)
+    mask = _fill_holes(_keep_main_components(mask), HOLE_SHARE)
+    if scale < 1.0:
+        # Linear upscaling of the 0/1 mask and a 0.5 cut keeps edges (and thin legs) smooth.
+        mask = cv2.resize(mask.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR) > 0.5
+    return mask
