@@ -56,7 +56,7 @@ def add_train_parser(train_subparsers: argparse._SubParsersAction) -> None:
     material = train_subparsers.add_parser(
         "material", help="the material prediction network (resumes from OUT/checkpoints/last.pt)"
     )
-    material.add_argument("--data", required=True, help="a `tmt data build` directory")
+    material.add_argument("--data", required=True, nargs="+", help="`tmt data build` directories (one per category)")
     material.add_argument(
         "--out", required=True, help="run directory: train.log, checkpoints/, model.pt, metrics.json"
     )

@@ -113,7 +113,7 @@ class MaterialDataset(torch.utils.data.Dataset):
 
     def __init__(
         self,
-        data_dir: str | Path,
+        data_dir: str | Path | list[str | Path],
         split: str,
         *,
         input_size: int,
@@ -123,7 +123,9 @@ class MaterialDataset(torch.utils.data.Dataset):
         jitter: float = 0.05,
         seed: int = 0,
     ) -> None:
-        self.data_dir = Path(data_dir)
+        # Several build directories (one per shape category) make one set: the material network is shared.
+        self.data_dirs = [Path(d) for d in (data_dir if isinstance(data_dir, (list, tuple)) else [data_dir])]
+        self.data_dir = self.data_dirs[0]
         self.split = split
         self.input_size = input_size
         self.min_part_pixels = min_part_pixels
@@ -131,16 +133,17 @@ class MaterialDataset(torch.utils.data.Dataset):
         self.augment = augment
         self.jitter = jitter
         self.seed = seed
-        split_path = self.data_dir / "split.json"
-        if not split_path.exists():
-            raise FileNotFoundError(
-                f"{split_path} not found: is {self.data_dir} a `tmt data build` directory?"
-            )
-        self.shape_ids: list[str] = sorted(json.loads(split_path.read_text())[split])
+        shape_dirs = []
+        for directory in self.data_dirs:
+            split_path = directory / "split.json"
+            if not split_path.exists():
+                raise FileNotFoundError(f"{split_path} not found: is {directory} a `tmt data build` directory?")
+            shape_dirs += [directory / sid for sid in sorted(json.loads(split_path.read_text())[split])]
+        self.shape_ids: list[str] = [d.name for d in shape_dirs]
         rgbs, labels, self.view_names, self.samples = [], [], [], []
         self.skipped_ambiguous = 0
-        for shape_id in self.shape_ids:
-            shape_dir = self.data_dir / shape_id
+        for shape_dir in shape_dirs:
+            shape_id = shape_dir.name
             label_material, ambiguous = _label_materials(
                 json.loads((shape_dir / "assignment.json").read_text())
             )

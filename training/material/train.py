@@ -255,7 +255,7 @@ def _metric_batch(
 
 def train(
     config: TrainConfig | str,
-    data_dir: str | Path,
+    data_dir: str | Path | list[str | Path],
     out_dir: str | Path,
     *,
     setting: int | None = None,
@@ -278,7 +278,8 @@ def train(
         if v is not None
     }
     config = replace(config, **overrides)
-    data_dir, out_dir = Path(data_dir), Path(out_dir)
+    data_dirs = [Path(d) for d in (data_dir if isinstance(data_dir, (list, tuple)) else [data_dir])]
+    data_dir, out_dir = data_dirs[0], Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     set_threads(config.threads)
     seed_everything(config.seed)
@@ -310,11 +311,11 @@ def train(
         "padding": config.padding,
     }
     train_ds = MaterialDataset(
-        data_dir, "train", augment=True, jitter=config.jitter, seed=config.seed, **ds_args
+        data_dirs, "train", augment=True, jitter=config.jitter, seed=config.seed, **ds_args
     )
-    test_ds = MaterialDataset(data_dir, "test", **ds_args)
+    test_ds = MaterialDataset(data_dirs, "test", **ds_args)
     if len(train_ds) == 0:
-        raise ValueError(f"no training samples in {data_dir} (min_part_pixels={config.min_part_pixels})")
+        raise ValueError(f"no training samples in {', '.join(map(str, data_dirs))} (min_part_pixels={config.min_part_pixels})")
 
     triplets = sample_material_triplets(
         D,
@@ -457,6 +458,7 @@ def train(
         "material_triplets": len(triplets),
         "test_metrics": metrics,
         "data_dir": str(data_dir.resolve()),
+        "data_dirs": [str(d.resolve()) for d in data_dirs],
         "seed": config.seed,
     }
     save_checkpoint(
