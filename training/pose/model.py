@@ -100,7 +100,9 @@ class BasicBlock(nn.Module):
         self.bn2 = nn.BatchNorm2d(c_out)
         self.shortcut: nn.Module = nn.Identity()
         if stride != 1 or c_in != c_out:
-            self.shortcut = nn.Sequential(nn.Conv2d(c_in, c_out, 1, stride, bias=False), nn.BatchNorm2d(c_out))
+            self.shortcut = nn.Sequential(
+                nn.Conv2d(c_in, c_out, 1, stride, bias=False), nn.BatchNorm2d(c_out)
+            )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         y = F.relu(self.bn1(self.conv1(x)))
@@ -117,7 +119,11 @@ class PoseNet(nn.Module):
         w0 = config.widths[0]
         if config.stem_stride not in (2, 4):
             raise ValueError(f"stem_stride must be 2 or 4, got {config.stem_stride}")
-        stem: list[nn.Module] = [nn.Conv2d(3, w0, 3, 2, 1, bias=False), nn.BatchNorm2d(w0), nn.ReLU(inplace=True)]
+        stem: list[nn.Module] = [
+            nn.Conv2d(3, w0, 3, 2, 1, bias=False),
+            nn.BatchNorm2d(w0),
+            nn.ReLU(inplace=True),
+        ]
         if config.stem_stride == 4:  # ResNet's stem pooling: a quarter of the work in the first stage
             stem.append(nn.MaxPool2d(3, 2, 1))
         self.stem = nn.Sequential(*stem)
@@ -129,7 +135,9 @@ class PoseNet(nn.Module):
                 c_in = width
         self.stages = nn.Sequential(*layers)
         self.num_features = c_in
-        self.fc = nn.Sequential(nn.Linear(c_in, config.hidden), nn.ReLU(inplace=True), nn.Dropout(config.dropout))
+        self.fc = nn.Sequential(
+            nn.Linear(c_in, config.hidden), nn.ReLU(inplace=True), nn.Dropout(config.dropout)
+        )
         self.azimuth_logits = nn.Linear(config.hidden, config.azimuth_bins)
         self.azimuth_sincos = nn.Linear(config.hidden, 2)
         self.elevation = nn.Linear(config.hidden, 1)
@@ -146,7 +154,9 @@ class PoseNet(nn.Module):
         x = self.stages(self.stem(x))  # (B, C, S/32, S/32) at the default strides
         return x.mean(dim=(2, 3))
 
-    def forward_head(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    def forward_head(
+        self, features: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         c = self.config
         h = self.fc(features)
         sincos = F.normalize(self.azimuth_sincos(h), dim=1, eps=1e-6)
@@ -186,7 +196,9 @@ def _softmax(logits: np.ndarray) -> np.ndarray:
 DECODE_MODES = ("hybrid", "sincos", "bins")
 
 
-def decode(outputs, config: PoseNetConfig | None = None, *, mode: str = "hybrid", bins: int | None = None) -> dict:
+def decode(
+    outputs, config: PoseNetConfig | None = None, *, mode: str = "hybrid", bins: int | None = None
+) -> dict:
     """Raw outputs (a tuple in :data:`OUTPUT_NAMES` order, or a dict by name; numpy or torch) -> degrees.
 
     Modes for the azimuth:
@@ -217,7 +229,9 @@ def decode(outputs, config: PoseNetConfig | None = None, *, mode: str = "hybrid"
     top = probs.argmax(axis=1)
     window = (top[:, None] + np.arange(-1, 2)[None, :]) % k  # (B, 3) top bin and neighbours
     w = np.take_along_axis(probs, window, axis=1)
-    az_bins = np.degrees(np.arctan2((w * np.sin(centres[window])).sum(1), (w * np.cos(centres[window])).sum(1)))
+    az_bins = np.degrees(
+        np.arctan2((w * np.sin(centres[window])).sum(1), (w * np.cos(centres[window])).sum(1))
+    )
     az_sincos = np.degrees(np.arctan2(sincos[:, 0], sincos[:, 1]))
     if mode == "sincos":
         azimuth = az_sincos
@@ -257,7 +271,7 @@ def pose_metrics(
     """
     pa, ta = np.asarray(pred_azimuth, np.float64), np.asarray(true_azimuth, np.float64)
     err = angle_error_deg(pa, ta)
-    out: dict = {"views": int(len(ta))}
+    out: dict = {"views": len(ta)}
     if len(ta) == 0:
         return out
     out.update(

@@ -1,0 +1,1 @@
+"""The camera pose network (after DISN): model, dataset, training loop, ONNX export, CLI."""
