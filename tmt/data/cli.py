@@ -30,3 +30,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     build.add_argument("--test-every", type=_positive, default=10, help="every n-th shape is held out for testing")
     build.add_argument("--out", required=True, help="output directory (re-running resumes it)")
     build.set_defaults(func=_build)
+    register_pairs(sub)
+
+
+def _pairs(args: argparse.Namespace) -> int:
+    from tmt.data.pairs import PairsConfig, build_pairs, print_progress
+
+    config = PairsConfig(args.category, args.pairs, args.seed, args.size, args.render_scale, args.test_every)
+    summary = build_pairs(config, args.out, progress=print_progress)
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def register_pairs(sub: argparse._SubParsersAction) -> None:
+    pairs = sub.add_parser(
+        "pairs", help="image-translation pairs: exemplar photo of one shape, semantic projection of another"
+    )
+    pairs.add_argument("--category", choices=CATEGORIES, required=True)
+    pairs.add_argument("--pairs", type=_positive, required=True, help="number of pairs")
+    pairs.add_argument("--seed", type=int, default=0)
+    pairs.add_argument("--size", type=_positive, default=128, help="crop size in pixels")
+    pairs.add_argument("--render-scale", type=_positive, default=2, help="render at size x this, then crop")
+    pairs.add_argument("--test-every", type=_positive, default=10, help="every n-th pair is a test pair")
+    pairs.add_argument("--out", required=True, help="output directory (re-running resumes it)")
+    pairs.set_defaults(func=_pairs)
