@@ -18,11 +18,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     export_sub = export.add_subparsers(dest="export_command", metavar="NETWORK", required=True)
     for name in NETWORKS:
-        try:
-            module = importlib.import_module(f"training.{name}.cli")
-        except ModuleNotFoundError as err:
-            if err.name != f"training.{name}.cli" and err.name != f"training.{name}":
-                raise
-            continue  # that network's package is not in this checkout yet
+        module = importlib.import_module(f"training.{name}.cli")
         module.add_train_parser(train_sub)
         module.add_export_parser(export_sub)
