@@ -20,7 +20,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-WORK_SIDE = 320  # longest side of the working copy
+WORK_SIDE = 256  # longest side of the working copy: the renders' size; 320 cost 1.5x for no IoU
 BORDER = 0.02  # width of the border strip sampled as background, as a share of the longest side
 MODES = 6  # colour modes of the background model
 MIN_MODE_SHARE = 0.04  # border modes below this share of the border are not trusted as background
@@ -30,8 +30,7 @@ SURE_FACTOR = 2.5  # distance above SURE_FACTOR * threshold seeds GrabCut as def
 BUSY_THRESHOLD = 14.0  # a colour threshold above this means a busy background (clutter, not a backdrop)
 MIN_DETAIL = 1.5  # high-pass energy (CIELAB units) that always counts as detail
 DETAIL_FACTOR = 3.0  # detail above this multiple of the border's own is the object's
-GRABCUT_ITERS = 2
-CROP_PAD = 0.06  # background margin around the rough foreground that GrabCut sees, share of the side
+GRABCUT_ITERS = 2  # a third iteration changed the mean IoU by under 0.005
 KEEP_SHARE = 0.02  # components under this share of the largest one are specks
 HOLE_SHARE = 0.0005  # holes under this share of the image are noise inside the object, filled
 
@@ -65,10 +64,18 @@ def _distance_to_blends(lab: np.ndarray, centres: np.ndarray) -> np.ndarray:
     i, j = np.triu_indices(m, k=0)  # pairs (i, i) are the modes themselves
     start, direction = centres[i], centres[j] - centres[i]  # (p, 3)
     length2 = np.maximum((direction**2).sum(-1), 1e-6)  # (p,)
-    pixels = lab.reshape(-1, 1, 3)  # (n, 1, 3)
-    t = np.clip(((pixels - start) * direction).sum(-1) / length2, 0.0, 1.0)  # (n, p)
-    nearest = start + t[..., None] * direction  # (n, p, 3)
-    distance = np.sqrt(((pixels - nearest) ** 2).sum(-1)).min(-1)  # (n,)
+    # |x - (s + t d)|² = |x - s|² - 2 t (x - s).d + t² |d|², accumulated channel by channel into
+    # (n, p) arrays: no (n, p, 3) temporaries, and no BLAS call (its threads only contend at this size).
+    pixels = lab.reshape(-1, 3)  # (n, 3)
+    along = np.zeros((len(pixels), len(start)), np.float32)  # (x - s) . d
+    to_start2 = np.zeros_like(along)  # |x - s|²
+    for c in range(3):
+        offset = pixels[:, c : c + 1] - start[:, c]  # (n, p)
+        along += offset * direction[:, c]
+        to_start2 += offset * offset
+    t = np.clip(along / length2, 0.0, 1.0)
+    distance2 = to_start2 - t * (2.0 * along - t * length2)
+    distance = np.sqrt(np.maximum(distance2.min(-1), 0.0))  # (n,)
     return distance.reshape(lab.shape[:2])
 
 
@@ -124,36 +131,26 @@ def _fill_holes(mask: np.ndarray, max_share: float = 1.0) -> np.ndarray:
 
 
 def _grabcut(rgb: np.ndarray, rough: np.ndarray, sure: np.ndarray, background: np.ndarray) -> np.ndarray:
-    """Refine ``rough`` with GrabCut inside its bounding box plus a margin of background.
+    """Refine ``rough`` with GrabCut.
 
     rgb : (h, w, 3) uint8; rough, sure, background : (h, w) bool seeds (probable and definite
-    foreground, definite background) -> (h, w) bool. Outside the window everything is
-    background already; leaving it out roughly halves GrabCut's time on a typical framing.
+    foreground, definite background) -> (h, w) bool. GrabCut sees the whole image: cropping
+    it to the rough foreground was faster but lost IoU, as the background model then misses
+    the colours far from the object.
     """
-    h, w = rough.shape
-    ys, xs = np.nonzero(rough)
-    pad = max(8, round(CROP_PAD * max(h, w))) if CROP_PAD else max(h, w)
-    y0, y1 = max(0, ys.min() - pad), min(h, ys.max() + 1 + pad)
-    x0, x1 = max(0, xs.min() - pad), min(w, xs.max() + 1 + pad)
-    window = (slice(y0, y1), slice(x0, x1))
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
     sure = cv2.erode(sure.astype(np.uint8), kernel).astype(bool) & rough
     seeds = np.where(rough, cv2.GC_PR_FGD, cv2.GC_PR_BGD).astype(np.uint8)
     seeds[sure] = cv2.GC_FGD
     seeds[background] = cv2.GC_BGD
-    # The window's own edge is background: it lies ``pad`` outside the rough foreground.
-    if CROP_PAD:
-        seeds[y0, :], seeds[y1 - 1, :], seeds[:, x0], seeds[:, x1 - 1] = (cv2.GC_BGD,) * 4
-    seeds = np.ascontiguousarray(seeds[window])
-    image = np.ascontiguousarray(cv2.cvtColor(rgb[window], cv2.COLOR_RGB2BGR))
     bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
     try:
-        cv2.grabCut(image, seeds, None, bgd, fgd, GRABCUT_ITERS, cv2.GC_INIT_WITH_MASK)
+        cv2.grabCut(
+            cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), seeds, None, bgd, fgd, GRABCUT_ITERS, cv2.GC_INIT_WITH_MASK
+        )
     except cv2.error:  # GrabCut needs samples of both kinds; the rough mask is the best there is
         return rough
-    mask = np.zeros((h, w), bool)
-    mask[window] = (seeds == cv2.GC_FGD) | (seeds == cv2.GC_PR_FGD)
-    return mask
+    return (seeds == cv2.GC_FGD) | (seeds == cv2.GC_PR_FGD)
 
 
 def separate_background(rgb: np.ndarray) -> np.ndarray:
@@ -165,8 +162,9 @@ def separate_background(rgb: np.ndarray) -> np.ndarray:
     scale = min(1.0, WORK_SIDE / max(h, w))
     sh, sw = max(1, round(h * scale)), max(1, round(w * scale))
     small = cv2.resize(rgb, (sw, sh), interpolation=cv2.INTER_AREA) if scale < 1.0 else rgb
-    # A light blur so JPEG noise and fabric texture do not read as edges of the object.
-    lab = _lab(cv2.GaussianBlur(small, (0, 0), 1.0))
+    # No blur: it spreads the object by a pixel (thin legs get fat); JPEG noise raises the
+    # border's spread instead, and with it the threshold.
+    lab = _lab(small)
     border = _border_mask(sh, sw, max(2, round(BORDER * max(sh, sw))))
     distance, trusted, threshold = _background_distance(lab, border)
 
@@ -192,3 +190,45 @@ def separate_background(rgb: np.ndarray) -> np.ndarray:
         # Linear upscaling of the 0/1 mask and a 0.5 cut keeps edges (and thin legs) smooth.
         mask = cv2.resize(mask.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR) > 0.5
     return mask
+
+
+def bench(path: str | None = None, repeats: int = 5) -> dict:
+    """Time ``separate_background`` on a photo upscaled to 1024² and to 4000 x 3000.
+
+    path : an RGB render or photo (e.g. a ``NN_color.png`` of ``tmt data build``); without
+    one, a drawn stool on a studio backdrop.
+    """
+    import time
+
+    if path:
+        image = cv2.cvtColor(cv2.imread(path, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+    else:
+        from tmt.render.backgrounds import sample_background
+
+        _, image = sample_background(np.random.default_rng(0), 256, "studio_white")
+        cv2.circle(image, (128, 80), 50, (120, 70, 40), -1)  # seat
+        for x in (90, 160):
+            cv2.line(image, (x, 90), (x + (x - 128) // 3, 235), (60, 40, 30), 5)  # legs
+    figures = {"source": path or "drawn stool"}
+    for width, height in ((1024, 1024), (4000, 3000)):
+        photo = cv2.resize(image, (width, height), interpolation=cv2.INTER_CUBIC)
+        separate_background(photo)  # warm-up
+        wall, cpu = [], []
+        for _ in range(repeats):
+            w0, c0 = time.perf_counter(), time.process_time()
+            separate_background(photo)
+            wall.append(time.perf_counter() - w0)
+            cpu.append(time.process_time() - c0)
+        figures[f"{width}x{height}"] = {
+            "wall_ms_median": round(1000 * float(np.median(wall)), 1),
+            "wall_ms_min": round(1000 * min(wall), 1),
+            "cpu_ms_median": round(1000 * float(np.median(cpu)), 1),
+        }
+    return figures
+
+
+if __name__ == "__main__":
+    import json
+    import sys
+
+    print(json.dumps(bench(sys.argv[1] if len(sys.argv) > 1 else None), indent=2))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
@@ -14,7 +15,9 @@ _COMMAND_MODULES = (
     "tmt.materials.cli",
     "tmt.data.cli",
     "tmt.bench.cli",
+    "services.cli",
     "tmt.demo",
+    "tmt.sample",
     "training.cli",
 )
 
@@ -45,6 +48,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        return 0
+    except Exception as err:  # an internal fault: say so in one line (TMT_DEBUG=1 shows the traceback)
+        if os.environ.get("TMT_DEBUG"):
+            raise
+        from services.models import ModelError
+
+        kind = "model error" if isinstance(err, ModelError) else "internal error"
+        print(f"{kind}: {type(err).__name__}: {err}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

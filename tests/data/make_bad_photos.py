@@ -33,7 +33,9 @@ def _chair_like(size: int = 64) -> np.ndarray:
 
 
 def _png_chunk(kind: bytes, body: bytes) -> bytes:
-    return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body) & 0xFFFFFFFF)
+    return (
+        struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body) & 0xFFFFFFFF)
+    )
 
 
 def _png_bomb(width: int, height: int) -> bytes:
@@ -41,7 +43,12 @@ def _png_bomb(width: int, height: int) -> bytes:
     ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
     compressor = zlib.compressobj(9)
     idat = compressor.compress(b"\x00" * 200_000) + compressor.flush(zlib.Z_SYNC_FLUSH)
-    return b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", ihdr) + _png_chunk(b"IDAT", idat) + _png_chunk(b"IEND", b"")
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + _png_chunk(b"IHDR", ihdr)
+        + _png_chunk(b"IDAT", idat)
+        + _png_chunk(b"IEND", b"")
+    )
 
 
 def _jpeg_bomb(width: int, height: int) -> bytes:
@@ -93,6 +100,12 @@ def _minimal_glb() -> bytes:
     return b"glTF" + struct.pack("<II", 2, 12 + len(chunk)) + chunk
 
 
+SVG = (
+    b'<?xml version="1.0"?>\n<svg xmlns="http://www.w3.org/2000/svg" width="64" height="64">'
+    b'<rect width="32" height="32"/></svg>\n'
+)
+
+
 def cases() -> dict[str, tuple[bytes, str]]:
     """file name -> (content, expected error code)."""
     chair = _chair_like()
@@ -104,17 +117,27 @@ def cases() -> dict[str, tuple[bytes, str]]:
         "corrupt_body.jpg": (_jpeg_corrupt_body(), "photo_corrupt"),
         "bad_huffman.jpg": (_jpeg_bad_huffman(), "photo_corrupt"),
         "bad_crc.png": (_png_bad_crc(), "photo_corrupt"),
-        "polyglot.png": (b"\x89PNG\r\n\x1a\n" + b"<html><script>alert(1)</script></html>" * 8, "photo_corrupt"),
+        "polyglot.png": (
+            b"\x89PNG\r\n\x1a\n" + b"<html><script>alert(1)</script></html>" * 8,
+            "photo_corrupt",
+        ),
         "image.gif": (_encode(chair, "GIF"), "photo_unsupported_format"),
         "image.bmp": (_encode(chair, "BMP"), "photo_unsupported_format"),
         "image.tiff": (_encode(chair, "TIFF"), "photo_unsupported_format"),
-        "document.pdf": (b"%PDF-1.4\n1 0 obj << /Type /Catalog >> endobj\ntrailer << /Root 1 0 R >>\n%%EOF\n",
-                         "photo_unsupported_format"),
-        "notes_named_like_a.jpg": (b"This is a shopping list, not a photo.\nchair\ntable\n", "photo_unsupported_format"),
-        "drawing.svg": (b'<?xml version="1.0"?>\n<svg xmlns="http://www.w3.org/2000/svg" width="64" height="64">'
-                        b'<rect width="32" height="32"/></svg>\n', "photo_unsupported_format"),
+        "document.pdf": (
+            b"%PDF-1.4\n1 0 obj << /Type /Catalog >> endobj\ntrailer << /Root 1 0 R >>\n%%EOF\n",
+            "photo_unsupported_format",
+        ),
+        "notes_named_like_a.jpg": (
+            b"This is a shopping list, not a photo.\nchair\ntable\n",
+            "photo_unsupported_format",
+        ),
+        "drawing.svg": (SVG, "photo_unsupported_format"),
         "model.glb": (_minimal_glb(), "photo_unsupported_format"),
-        "iphone.heic": (b"\x00\x00\x00\x18ftypheic\x00\x00\x00\x00mif1heic" + b"\x00" * 64, "photo_unsupported_format"),
+        "iphone.heic": (
+            b"\x00\x00\x00\x18ftypheic\x00\x00\x00\x00mif1heic" + b"\x00" * 64,
+            "photo_unsupported_format",
+        ),
         "bomb.png": (_png_bomb(100_000, 100_000), "photo_too_many_pixels"),
         "bomb_64mp.png": (_png_bomb(8_000, 8_000), "photo_too_many_pixels"),
         "bomb.jpg": (_jpeg_bomb(60_000, 60_000), "photo_too_many_pixels"),
@@ -122,7 +145,10 @@ def cases() -> dict[str, tuple[bytes, str]]:
         "tiny.png": (_encode(chair[:4, :4], "PNG"), "photo_too_small"),
         "sliver.png": (_encode(np.zeros((20, 400, 3), np.uint8), "PNG"), "photo_too_small"),
         "blank_white.png": (_encode(np.full((256, 256, 3), 255, np.uint8), "PNG"), "photo_no_object"),
-        "blank_grey.jpg": (_encode(np.full((200, 300, 3), 128, np.uint8), "JPEG", quality=85), "photo_no_object"),
+        "blank_grey.jpg": (
+            _encode(np.full((200, 300, 3), 128, np.uint8), "JPEG", quality=85),
+            "photo_no_object",
+        ),
         "fully_transparent.png": (_encode(np.zeros((128, 128, 4), np.uint8), "PNG"), "photo_no_object"),
     }
 

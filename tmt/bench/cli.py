@@ -99,6 +99,66 @@ def _bench_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def dense_shape(target_faces: int = 20_000):
+    """A generated chair whose parts are subdivided until the shape has about ``target_faces`` faces."""
+    import trimesh
+
+    from tmt.shapes import Part, Shape, generate_shape
+    from tmt.shapes.uv import box_project_uv
+
+    shape = generate_shape("chair", seed=11, family="armchair")
+    while shape.face_count() * 4 <= target_faces * 1.1:
+        parts = []
+        for p in shape.parts:
+            v, f = trimesh.remesh.subdivide(p.mesh.vertices, p.mesh.faces)
+            parts.append(Part(p.name, p.label, box_project_uv(trimesh.Trimesh(v, f, process=False))))
+        shape = Shape(shape.category, shape.family, shape.name, parts)
+    return shape
+
+
+def _bench_transfer(args: argparse.Namespace) -> int:
+    import resource
+    import tempfile
+
+    from services.pipeline import STAGES, TransferOptions, TransferPipeline
+    from tmt.shapes import write_glb
+
+    samples = Path(__file__).resolve().parents[2] / "samples"
+    photo = (samples / "exemplar.jpg").read_bytes()
+    with tempfile.TemporaryDirectory() as tmp:
+        dense = Path(tmp) / "dense.glb"
+        write_glb(dense_shape(), dense)
+        cases = {"sample": (samples / "chair.glb").read_bytes(), "dense_20k": dense.read_bytes()}
+    started = time.perf_counter()
+    pipeline = TransferPipeline(models_dir=args.models)
+    first = pipeline.run(photo, cases["sample"], TransferOptions())
+    figures: dict = {"cold_start_ms": round((time.perf_counter() - started) * 1000, 1), "runs": args.runs}
+    print(f"cold start (load models, first job): {figures['cold_start_ms']:.0f} ms")
+    for name, shape_bytes in cases.items():
+        totals, stages = [], {stage: [] for stage, _ in STAGES}
+        for _ in range(args.runs):
+            t = time.perf_counter()
+            result = pipeline.run(photo, shape_bytes, TransferOptions())
+            totals.append(time.perf_counter() - t)
+            for stage, ms in result.report["timings_ms"].items():
+                stages[stage].append(ms)
+        figures[name] = {
+            "end_to_end": _percentiles(totals),
+            "stages_p50_ms": {k: round(float(np.median(v)), 1) for k, v in stages.items()},
+            "parts": len(result.report["parts"]),
+        }
+        print(
+            f"{name}: p50 {figures[name]['end_to_end']['p50_ms']} ms, p95 {figures[name]['end_to_end']['p95_ms']} ms;"
+            f" stages p50 {figures[name]['stages_p50_ms']}"
+        )
+    pipeline.close()
+    figures["peak_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1)
+    print(f"peak memory (max RSS): {figures['peak_rss_mb']} MB")
+    del first
+    _write(args.json, figures)
+    return 0
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     bench = subparsers.add_parser("bench", help="benchmarks that print figures and write JSON")
     sub = bench.add_subparsers(dest="bench_command", metavar="SUBCOMMAND", required=True)
@@ -112,3 +172,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     render.add_argument("--sizes", type=int, nargs="+", default=[256, 512])
     render.add_argument("--json", default="out/bench/render.json")
     render.set_defaults(func=_bench_render)
+    transfer = sub.add_parser("transfer", help="tmt transfer warm and cold: per-stage ms, p50/p95, peak memory")
+    transfer.add_argument("--runs", type=int, default=10)
+    transfer.add_argument("--models", default=None, help="model directory (default: models/)")
+    transfer.add_argument("--json", default="out/bench/transfer.json")
+    transfer.set_defaults(func=_bench_transfer)

@@ -1,0 +1,266 @@
+"""Photo + segmented GLB -> PBR glTF, report and previews: the product's main job.
+
+``TransferPipeline`` holds what is costly to create (onnxruntime sessions, the offscreen
+renderer, the material library) and is made once per process: the CLI makes one, each
+Celery worker process makes one after the fork.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from export.textured import PartMaterials, textured_glb
+from services.assign import assign_parts
+from services.models import OnnxModel, load_model
+from services.oversegment import material_regions, superpixels
+from services.photo import load_photo, prepare_photo, separate_object
+from services.pose import estimate_pose
+from services.predict import predict_regions
+from services.previews import render_previews
+from services.projection import render_parts, semantic_projection
+from services.translation import translate
+from tmt.errors import InputError
+from tmt.labels import CATEGORIES
+from tmt.render.renderer import RenderPart, ShapeRenderer
+from tmt.shapes import Shape, read_glb
+
+Progress = Callable[[str, float], None]
+
+# The stages in order, with the share of a typical job's time each takes (for progress bars).
+STAGES = (
+    ("load", 0.05),
+    ("segment", 0.1),
+    ("pose", 0.15),
+    ("projection", 0.25),
+    ("translation", 0.4),
+    ("predict", 0.6),
+    ("assign", 0.65),
+    ("export", 0.8),
+    ("previews", 1.0),
+)
+FRAME = 256  # working resolution of the framed photo and projection
+
+
+@dataclass
+class TransferOptions:
+    category: str | None = None
+    seed: int = 0
+    previews: bool = True
+    preview_size: int = 256
+    max_faces: int = 500_000
+    max_pixels: int = 40_000_000
+    top_k: int = 3
+
+
+@dataclass
+class TransferResult:
+    glb: bytes
+    report: dict
+    previews: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+def _null_progress(stage: str, fraction: float) -> None:
+    pass
+
+
+class TransferPipeline:
+    """The transfer pipeline with its models loaded.
+
+    Parameters
+    ----------
+    models_dir : where ``pose``, ``material`` and ``translation_<category>`` ONNX files live.
+    """
+
+    def __init__(self, models_dir: str | Path | None = None, library=None) -> None:
+        from tmt.materials import load_library
+
+        self.library = library or load_library()
+        self.pose = load_model("pose", models_dir)
+        self.material = load_model("material", models_dir)
+        self.translation: dict[str, OnnxModel] = {c: load_model(f"translation_{c}", models_dir) for c in CATEGORIES}
+        self._renderers: dict[int, ShapeRenderer] = {}
+
+    @property
+    def model_hashes(self) -> dict[str, str]:
+        models = [self.pose, self.material, *self.translation.values()]
+        return {m.name: m.sha256 for m in models}
+
+    def renderer(self, size: int) -> ShapeRenderer:
+        if size not in self._renderers:
+            self._renderers[size] = ShapeRenderer(size, self.library)
+        return self._renderers[size]
+
+    def close(self) -> None:
+        for renderer in self._renderers.values():
+            renderer.close()
+        self._renderers.clear()
+
+    def run(
+        self,
+        photo: str | Path | bytes,
+        shape: str | Path | bytes,
+        options: TransferOptions | None = None,
+        *,
+        photo_name: str | None = None,
+        shape_name: str | None = None,
+        progress: Progress | None = None,
+    ) -> TransferResult:
+        """Transfer the photo's materials onto the shape. Bad input raises ``InputError``."""
+        options = options or TransferOptions()
+        progress = progress or _null_progress
+        fractions = dict(STAGES)
+        timings: dict[str, float] = {}
+        clock = [time.perf_counter()]
+
+        def done(stage: str) -> None:
+            now = time.perf_counter()
+            timings[stage] = round((now - clock[0]) * 1000.0, 1)
+            clock[0] = now
+            progress(stage, fractions[stage])
+
+        if options.category is not None and options.category not in CATEGORIES:
+            raise InputError("category", "category_unknown", f"unknown category {options.category!r}; expected one of {', '.join(CATEGORIES)}")
+        photo_obj = load_photo(photo, name=photo_name, max_pixels=options.max_pixels)
+        shape_obj = self._read_shape(shape, shape_name, options)
+        done("load")
+
+        mask = separate_object(photo_obj)
+        prepared = prepare_photo(photo_obj, mask, FRAME)
+        done("segment")
+
+        pose = estimate_pose(self.pose, prepared.rgb, prepared.mask)
+        camera = pose.camera_for(shape_obj.bounds())
+        done("pose")
+
+        projection = semantic_projection(self.renderer(FRAME), shape_obj, camera, FRAME)
+        if not (projection.labels > 0).any():
+            raise InputError(shape_name or "shape", "shape_not_visible", "the shape is not visible from the estimated camera")
+        done("projection")
+
+        translation = translate(self.translation[shape_obj.category], projection.labels, prepared.rgb, prepared.mask)
+        done("translation")
+
+        assignments, segments = self._predict(shape_obj, prepared, projection, translation, options.top_k)
+        done("predict")
+
+        part_materials = [PartMaterials(a.material_id, [m for m, _ in a.alternatives]) for a in assignments]
+        done("assign")
+
+        glb = textured_glb(shape_obj, part_materials, self.library)
+        done("export")
+
+        previews: dict[str, np.ndarray] = {}
+        if options.previews:
+            parts = [
+                RenderPart(rp.name, rp.label_id, rp.mesh, a.material_id)
+                for rp, a in zip(render_parts(shape_obj), assignments)
+            ]
+            previews = render_previews(
+                self.renderer(options.preview_size),
+                parts,
+                camera,
+                photo=prepared.rgb,
+                projection_labels=projection.labels,
+                translated_labels=translation.segmentation,
+                translated_color=translation.color,
+                segments=segments,
+                size=options.preview_size,
+            )
+        done("previews")
+
+        report = self._report(shape_obj, pose, camera, assignments, timings)
+        return TransferResult(glb=glb, report=report, previews=previews)
+
+    def _read_shape(self, shape, shape_name, options: TransferOptions) -> Shape:
+        if isinstance(shape, bytes):
+            import tempfile
+
+            with tempfile.NamedTemporaryFile(suffix=".glb") as tmp:
+                tmp.write(shape)
+                tmp.flush()
+                try:
+                    return read_glb(tmp.name, category=options.category, max_faces=options.max_faces)
+                except InputError as err:
+                    raise InputError(shape_name or "shape", err.code, err.message) from None
+        return read_glb(shape, category=options.category, max_faces=options.max_faces)
+
+    def _predict(self, shape: Shape, prepared, projection, translation, top_k: int):
+        """Predictions on both pairs, then the assignment rule."""
+        size = translation.segmentation.shape[0]
+        photo_rgb = _resize_rgb(prepared.rgb, size)
+        photo_mask = _resize_mask(prepared.mask, size)
+        segments = superpixels(photo_rgb, photo_mask)
+        regions = material_regions(segments, translation.segmentation)
+
+        proj_parts = _resize_mask(projection.parts + 1, size, keep_values=True) - 1  # (S, S) part index
+        visible = [i for i in range(len(shape.parts)) if (proj_parts == i).sum() >= 12]
+        proj_masks = [proj_parts == i for i in visible]
+
+        exemplar_probs = predict_regions(self.material, photo_rgb, photo_mask, [r.mask for r in regions])
+        projection_probs = predict_regions(self.material, translation.color, proj_parts >= 0, proj_masks)
+
+        from services.assign import RegionPrediction
+        from tmt.labels import vocabulary
+
+        vocab = vocabulary(shape.category)
+        exemplar_regions: dict[str, list[RegionPrediction]] = {}
+        for region, probs in zip(regions, exemplar_probs):
+            exemplar_regions.setdefault(vocab.path_of(region.label_id), []).append(RegionPrediction(probs, region.area))
+        projection_regions = {
+            i: [RegionPrediction(probs, int(m.sum()))] for i, m, probs in zip(visible, proj_masks, projection_probs)
+        }
+        parts = [(p.name, p.label) for p in shape.parts]
+        return assign_parts(shape.category, parts, exemplar_regions, projection_regions, top_k=top_k), segments
+
+    def _report(self, shape: Shape, pose, camera, assignments, timings) -> dict:
+        specs = self.library.specs
+        return {
+            "category": shape.category,
+            "camera": {
+                "azimuth_deg": round(camera.azimuth_deg, 3),
+                "elevation_deg": round(camera.elevation_deg, 3),
+                "distance": round(camera.distance, 4),
+                "fov_deg": round(camera.fov_deg, 3),
+                "confidence": round(pose.confidence, 4),
+                "mirror_probability": round(pose.mirror_probability, 4),
+            },
+            "parts": [
+                {
+                    "name": a.name,
+                    "label": a.label,
+                    "material_id": a.material_id,
+                    "material_name": specs[a.material_id].name,
+                    "category": specs[a.material_id].category,
+                    "confidence": round(a.confidence, 4),
+                    "source": a.source,
+                    **({"inherited_from": a.inherited_from} if a.inherited_from else {}),
+                    "alternatives": [
+                        {"material_id": m, "category": specs[m].category, "score": round(score, 4)}
+                        for m, score in a.alternatives
+                    ],
+                }
+                for a in assignments
+            ],
+            "timings_ms": timings,
+            "models": self.model_hashes,
+        }
+
+
+def _resize_rgb(rgb: np.ndarray, size: int) -> np.ndarray:
+    import cv2
+
+    return rgb if rgb.shape[0] == size else cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
+
+
+def _resize_mask(mask: np.ndarray, size: int, keep_values: bool = False) -> np.ndarray:
+    import cv2
+
+    if mask.shape[0] == size:
+        return mask if keep_values else mask > 0
+    out = cv2.resize(mask.astype(np.int16 if keep_values else np.uint8), (size, size), interpolation=cv2.INTER_NEAREST)
+    return out.astype(np.int64) if keep_values else out > 0
