@@ -35,7 +35,6 @@ def _transfer(args: argparse.Namespace) -> int:
     def progress(stage: str, fraction: float) -> None:
         print(f"[{fraction * 100:5.1f}%] {stage} done", file=sys.stderr, flush=True)
 
-    print("loading models ...", file=sys.stderr, flush=True)
     pipeline = TransferPipeline(models_dir=args.models)
     try:
         options = TransferOptions(category=args.category, seed=args.seed, previews=args.previews is not None)

@@ -80,10 +80,31 @@ class TransferPipeline:
         from tmt.materials import load_library
 
         self.library = library or load_library()
-        self.pose = load_model("pose", models_dir)
-        self.material = load_model("material", models_dir)
-        self.translation: dict[str, OnnxModel] = {c: load_model(f"translation_{c}", models_dir) for c in CATEGORIES}
+        self.models_dir = models_dir
+        self._models: dict[str, OnnxModel] = {}
         self._renderers: dict[int, ShapeRenderer] = {}
+
+    def load_models(self) -> None:
+        """Load every model now (a worker does this at start-up; the CLI waits until the inputs are read,
+        so bad input is refused at once). ModelError names a missing or corrupt file."""
+        for name in ("pose", "material", *(f"translation_{c}" for c in CATEGORIES)):
+            if name not in self._models:
+                self._models[name] = load_model(name, self.models_dir)
+
+    @property
+    def pose(self) -> OnnxModel:
+        self.load_models()
+        return self._models["pose"]
+
+    @property
+    def material(self) -> OnnxModel:
+        self.load_models()
+        return self._models["material"]
+
+    @property
+    def translation(self) -> dict[str, OnnxModel]:
+        self.load_models()
+        return {c: self._models[f"translation_{c}"] for c in CATEGORIES}
 
     @property
     def model_hashes(self) -> dict[str, str]:

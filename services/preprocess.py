@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tmt.vision.crop import object_box, crop_resize
+from tmt.vision.crop import crop_resize, object_box
 
 
 def normalise(rgb: np.ndarray, sidecar: dict, extra: np.ndarray | None = None) -> np.ndarray:

@@ -9,6 +9,7 @@ from tmt.materials.render import to_pyrender_material
 from tmt.materials.spec import load_spec
 from tmt.materials.synth import synthesize
 from tmt.render.gl import pyrender
+from tmt.render.renderer import offscreen
 
 
 def test_pyrender_material_renders_textured_box():
@@ -34,11 +35,7 @@ def test_pyrender_material_renders_textured_box():
     pose[:3, 3] = [0, 0, 1.5]
     scene.add(pyrender.PerspectiveCamera(yfov=0.8), pose=pose)
     scene.add(pyrender.DirectionalLight(intensity=3.0), pose=pose)
-    r = pyrender.OffscreenRenderer(64, 64)
-    try:
-        color, depth = r.render(scene)
-    finally:
-        r.delete()
+    color, depth = offscreen(64).render(scene)  # the process's shared context (see tmt.render.renderer)
     assert color.shape == (64, 64, 3)
     obj = depth > 0
     assert 0.1 < obj.mean() < 0.9

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cache
 from importlib import resources
 
 CATEGORIES = ("chair", "table", "bed")
@@ -82,7 +82,7 @@ def _strip_instance_suffix(text: str) -> str:
     return _SUFFIX.sub("", text)
 
 
-@lru_cache(maxsize=None)
+@cache
 def vocabulary(category: str) -> Vocabulary:
     """The label vocabulary of ``category`` (``chair``, ``table`` or ``bed``)."""
     if category not in CATEGORIES:

@@ -18,6 +18,7 @@ import tmt.render.gl  # noqa: F401  (EGL platform and np.infty, before pyrender)
 from tmt.materials.render import to_pyrender_material
 from tmt.materials.spec import CATEGORIES, MaterialMaps, MaterialSpec
 from tmt.render.gl import pyrender
+from tmt.render.renderer import GL_LOCK, offscreen
 
 __all__ = [
     "RENDER_SIZE",
@@ -112,7 +113,7 @@ class StandardScene:
         ):
             scene.add(pyrender.PointLight(color=(1.0, 1.0, 1.0), intensity=intensity), pose=_look_at(eye))
         self.scene = scene
-        self.renderer = pyrender.OffscreenRenderer(size, size)
+        self.size = size
         self.mask = self._depth_mask()
 
     def _mesh(self, spec: MaterialSpec, maps: MaterialMaps) -> pyrender.Mesh:
@@ -128,7 +129,8 @@ class StandardScene:
     def _depth_mask(self) -> np.ndarray:
         prim = pyrender.Primitive(positions=self._pos, normals=self._nrm, indices=self._faces)
         node = self.scene.add(pyrender.Mesh([prim]))
-        depth = self.renderer.render(self.scene, flags=pyrender.RenderFlags.DEPTH_ONLY)
+        with GL_LOCK:
+            depth = offscreen(self.size).render(self.scene, flags=pyrender.RenderFlags.DEPTH_ONLY)
         self.scene.remove_node(node)
         return depth > 0
 
@@ -142,13 +144,14 @@ class StandardScene:
         """
         node = self.scene.add(self._mesh(spec, maps))
         try:
-            color, _ = self.renderer.render(self.scene)
+            with GL_LOCK:
+                color, _ = offscreen(self.size).render(self.scene)
         finally:
             self.scene.remove_node(node)
         return color[..., :3].copy()
 
     def close(self) -> None:
-        self.renderer.delete()
+        """Nothing to release: the GL context is the process's shared one."""
 
 
 def srgb_to_lab(rgb: np.ndarray) -> np.ndarray:

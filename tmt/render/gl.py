@@ -14,6 +14,6 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 if not hasattr(np, "infty"):
     np.infty = np.inf  # type: ignore[attr-defined]
 
-import pyrender  # noqa: E402  (must follow the two fixes above)
+import pyrender
 
 __all__ = ["pyrender"]

@@ -63,7 +63,7 @@ def _tint(rng: np.random.Generator, warmth: float) -> tuple[float, float, float]
 def sample_rig(rng: np.random.Generator, name: str | None = None) -> LightRig:
     """A light rig, by name or drawn at random, with jittered directions and intensities."""
     name = name or str(rng.choice(RIGS))
-    jitter = lambda s=0.25: rng.normal(0, s, size=3)  # noqa: E731
+    jitter = lambda s=0.25: rng.normal(0, s, size=3)
     if name == "studio":  # key, fill and rim
         lights = (
             Light("directional", _tint(rng, 0.0), rng.uniform(2.5, 3.5), _unit(np.array([0.8, 0.7, 0.9]) + jitter())),

@@ -1,12 +1,15 @@
 """Offscreen renders of a part-segmented shape: PBR colour, pixel-exact part labels, depth, mask.
 
-One ``ShapeRenderer`` holds one OpenGL context; create it once per process (in a Celery
-worker, after the fork) and reuse it: context creation and the first shader compile cost
-hundreds of milliseconds, a render tens.
+All ``ShapeRenderer`` objects of a process share one offscreen OpenGL context, made on first
+use (in a Celery worker that is after the fork): context creation and the first shader compile
+cost hundreds of milliseconds, a render tens. Sharing is also a necessity: pyrender's EGL
+``delete`` terminates the process-wide EGL display, which would break every other renderer.
 """
 
 from __future__ import annotations
 
+import atexit
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,6 +61,30 @@ def _metric_uv_mesh(mesh: trimesh.Trimesh, tile_size_m: float) -> trimesh.Trimes
     return copy
 
 
+_GL: pyrender.OffscreenRenderer | None = None
+GL_LOCK = threading.RLock()
+
+
+def offscreen(size: int) -> pyrender.OffscreenRenderer:
+    """The process's one offscreen renderer, sized for the next render (hold ``GL_LOCK`` while using it)."""
+    global _GL
+    if _GL is None:
+        _GL = pyrender.OffscreenRenderer(size, size)
+        atexit.register(shutdown_gl)
+    if _GL.viewport_width != size or _GL.viewport_height != size:
+        _GL.viewport_width = _GL.viewport_height = size
+    return _GL
+
+
+def shutdown_gl() -> None:
+    """Release the process's OpenGL context (at exit, or before a fork in tests)."""
+    global _GL
+    with GL_LOCK:
+        if _GL is not None:
+            _GL.delete()
+            _GL = None
+
+
 class ShapeRenderer:
     """Renders one shape at a time from any camera under any light rig.
 
@@ -72,7 +99,6 @@ class ShapeRenderer:
     def __init__(self, size: int = 256, library=None) -> None:
         self.size = size
         self.library = library
-        self._renderer = pyrender.OffscreenRenderer(size, size)
         self._scene: pyrender.Scene | None = None
         self._part_nodes: list[tuple[pyrender.Node, RenderPart]] = []
         self._light_nodes: list[pyrender.Node] = []
@@ -80,7 +106,10 @@ class ShapeRenderer:
         self._materials: dict[int, tuple[object, float]] = {}
 
     def close(self) -> None:
-        self._renderer.delete()
+        """Drop this renderer's scene; the shared GL context lives on for the process."""
+        self._scene = None
+        self._part_nodes = []
+        self._materials = {}
 
     def __enter__(self) -> ShapeRenderer:
         return self
@@ -138,7 +167,8 @@ class ShapeRenderer:
         """PBR render: ((h, w, 4) uint8 RGBA, (h, w) float32 depth in metres)."""
         self._place_camera(camera)
         self._place_lights(camera, rig)
-        color, depth = self._renderer.render(self._scene, flags=pyrender.RenderFlags.RGBA)
+        with GL_LOCK:
+            color, depth = offscreen(self.size).render(self._scene, flags=pyrender.RenderFlags.RGBA)
         return color, depth.astype(np.float32)
 
     def render_labels_depth(self, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
@@ -148,7 +178,8 @@ class ShapeRenderer:
         """
         self._place_camera(camera)
         seg_map = {node: (part.label_id, 0, 0) for node, part in self._part_nodes}
-        color, depth = self._renderer.render(self._scene, flags=pyrender.RenderFlags.SEG, seg_node_map=seg_map)
+        with GL_LOCK:
+            color, depth = offscreen(self.size).render(self._scene, flags=pyrender.RenderFlags.SEG, seg_node_map=seg_map)
         return np.ascontiguousarray(color[..., 0]), depth.astype(np.float32)
 
     def render_labels(self, camera: Camera) -> np.ndarray:
@@ -159,7 +190,8 @@ class ShapeRenderer:
         """(h, w) int16 index of the visible part in the ``set_shape`` list, -1 = background."""
         self._place_camera(camera)
         seg_map = {node: ((i + 1) & 255, (i + 1) >> 8, 0) for i, (node, _) in enumerate(self._part_nodes)}
-        color, _ = self._renderer.render(self._scene, flags=pyrender.RenderFlags.SEG, seg_node_map=seg_map)
+        with GL_LOCK:
+            color, _ = offscreen(self.size).render(self._scene, flags=pyrender.RenderFlags.SEG, seg_node_map=seg_map)
         return (color[..., 0].astype(np.int16) | (color[..., 1].astype(np.int16) << 8)) - 1
 
     def render_view(self, camera: Camera, rig: LightRig) -> ViewRender:
