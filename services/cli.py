@@ -29,29 +29,47 @@ def save_previews(previews: dict, directory: Path) -> list[Path]:
     return paths
 
 
-def _transfer(args: argparse.Namespace) -> int:
+def run_transfer(
+    photo: Path,
+    shape: Path,
+    out: Path,
+    *,
+    report: Path | None = None,
+    previews: Path | None = None,
+    category: str | None = None,
+    seed: int = 0,
+    models: Path | None = None,
+) -> int:
+    """Run one transfer and write its files; bad input raises InputError (exit 2 in the CLI)."""
     from services.pipeline import TransferOptions, TransferPipeline
 
     def progress(stage: str, fraction: float) -> None:
         print(f"[{fraction * 100:5.1f}%] {stage} done", file=sys.stderr, flush=True)
 
-    pipeline = TransferPipeline(models_dir=args.models)
+    pipeline = TransferPipeline(models_dir=models)
     try:
-        options = TransferOptions(category=args.category, seed=args.seed, previews=args.previews is not None)
-        result = pipeline.run(args.photo, args.shape, options, photo_name=str(args.photo), shape_name=str(args.shape), progress=progress)
+        options = TransferOptions(category=category, seed=seed, previews=previews is not None)
+        result = pipeline.run(photo, shape, options, photo_name=str(photo), shape_name=str(shape), progress=progress)
     finally:
         pipeline.close()
-    _write_bytes(args.out, result.glb)
-    print(f"wrote {args.out} ({len(result.glb) / 1e6:.1f} MB)")
-    if args.report:
-        _write_bytes(args.report, json.dumps(result.report, indent=2).encode())
-        print(f"wrote {args.report}")
-    if args.previews is not None:
-        for path in save_previews(result.previews, args.previews):
+    _write_bytes(out, result.glb)
+    print(f"wrote {out} ({len(result.glb) / 1e6:.1f} MB)")
+    if report:
+        _write_bytes(report, json.dumps(result.report, indent=2).encode())
+        print(f"wrote {report}")
+    if previews is not None:
+        for path in save_previews(result.previews, previews):
             print(f"wrote {path}")
     for part in result.report["parts"]:
         print(f"  {part['name']:28s} {part['material_name']:32s} {part['confidence']:.2f} ({part['source']})")
     return 0
+
+
+def _transfer(args: argparse.Namespace) -> int:
+    return run_transfer(
+        args.photo, args.shape, args.out, report=args.report, previews=args.previews,
+        category=args.category, seed=args.seed, models=args.models,
+    )
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

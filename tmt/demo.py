@@ -1,8 +1,9 @@
 """``tmt demo``: the embedded default job.
 
-Until the transfer pipeline lands (issue 4) it shows the synthetic world end to end: a
-generated chair, table and bed with grouped library materials, rendered from sampled
-photo-like views, with their semantic projections, written under ``--out``.
+By default it runs the transfer on the bundled sample (``samples/``: a generated chair GLB
+and an exemplar photo of another chair) and writes the result GLB, report and previews.
+``--world`` shows the synthetic world instead: a generated chair, table and bed with grouped
+library materials, rendered from sampled photo-like views beside their semantic projections.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from PIL import Image
 from tmt.labels import CATEGORIES
 
 
-def run_demo(out: Path, views: int = 3, size: int = 384, seed: int = 7) -> list[Path]:
+def run_world_demo(out: Path, views: int = 3, size: int = 384, seed: int = 7) -> list[Path]:
     from tmt.data.assign import assign_materials
     from tmt.data.build import unpremultiply
     from tmt.labels import vocabulary
@@ -60,16 +61,27 @@ def run_demo(out: Path, views: int = 3, size: int = 384, seed: int = 7) -> list[
 
 
 def _demo(args: argparse.Namespace) -> int:
-    paths = run_demo(Path(args.out), views=args.views, size=args.size, seed=args.seed)
-    print("wrote:")
-    for p in paths:
-        print(f"  {p}")
-    return 0
+    out = Path(args.out)
+    if args.world:
+        paths = run_world_demo(out, views=args.views, size=args.size, seed=args.seed)
+        print("wrote:")
+        for p in paths:
+            print(f"  {p}")
+        return 0
+    from services.cli import run_transfer
+
+    samples = Path(__file__).resolve().parents[1] / "samples"
+    print(f"demo: transferring {samples / 'exemplar.jpg'} onto {samples / 'chair.glb'}", file=sys.stderr)
+    return run_transfer(
+        samples / "exemplar.jpg", samples / "chair.glb", out / "chair.glb",
+        report=out / "report.json", previews=out / "previews",
+    )
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     demo = subparsers.add_parser("demo", help="run the embedded default job on the bundled sample")
     demo.add_argument("--out", default="out/demo")
+    demo.add_argument("--world", action="store_true", help="show the synthetic world instead of the transfer")
     demo.add_argument("--views", type=int, default=3)
     demo.add_argument("--size", type=int, default=384)
     demo.add_argument("--seed", type=int, default=7)
