@@ -159,6 +159,26 @@ def _bench_transfer(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_uv(args: argparse.Namespace) -> int:
+    import trimesh
+
+    from tmt.bench.uv import compare
+
+    shape = dense_shape(args.faces)
+    merged = trimesh.util.concatenate([p.mesh for p in shape.parts])
+    merged.merge_vertices(merge_tex=True, merge_norm=True)
+    figures = compare(merged)
+    for method in ("box_projection", "xatlas"):
+        f = figures[method]
+        print(
+            f"{method:15s} {f['seconds'] * 1000:8.1f} ms on {figures['faces']} faces; stretch p05/median/p95"
+            f" {f['stretch_p05']}/{f['stretch_median']}/{f['stretch_p95']}, area within 20% of metric"
+            f" {f['area_within_20pct']:.0%}, vertices x{f['vertex_growth']}"
+        )
+    _write(args.json, figures)
+    return 0
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     bench = subparsers.add_parser("bench", help="benchmarks that print figures and write JSON")
     sub = bench.add_subparsers(dest="bench_command", metavar="SUBCOMMAND", required=True)
@@ -172,6 +192,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     render.add_argument("--sizes", type=int, nargs="+", default=[256, 512])
     render.add_argument("--json", default="out/bench/render.json")
     render.set_defaults(func=_bench_render)
+    uv = sub.add_parser("uv", help="UV mapping: box projection against xatlas (speed and stretch)")
+    uv.add_argument("--faces", type=int, default=20_000)
+    uv.add_argument("--json", default="out/bench/uv.json")
+    uv.set_defaults(func=_bench_uv)
     transfer = sub.add_parser("transfer", help="tmt transfer warm and cold: per-stage ms, p50/p95, peak memory")
     transfer.add_argument("--runs", type=int, default=10)
     transfer.add_argument("--models", default=None, help="model directory (default: models/)")
