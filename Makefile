@@ -45,3 +45,28 @@ bench: setup  ## world benchmarks: shapes/s, renders/s (JSON under out/bench/)
 
 clean:  ## remove build outputs and caches (not the venv)
 	rm -rf out .cache .pytest_cache
+
+# The trained models under models/ were made by exactly these commands (CPU, 2 cores; see models/*.md).
+TMT := $(VENV)/bin/tmt
+data/chair/split.json: ; $(TMT) data build --category chair --shapes 900 --views 3 --seed 101 --out data/chair
+data/table/split.json: ; $(TMT) data build --category table --shapes 600 --views 3 --seed 202 --out data/table
+data/bed/split.json: ; $(TMT) data build --category bed --shapes 300 --views 4 --seed 303 --out data/bed
+data/pairs-chair/split.json: ; $(TMT) data pairs --category chair --pairs 800 --seed 11 --out data/pairs-chair
+data/pairs-table/split.json: ; $(TMT) data pairs --category table --pairs 400 --seed 12 --out data/pairs-table
+data/pairs-bed/split.json: ; $(TMT) data pairs --category bed --pairs 300 --seed 13 --out data/pairs-bed
+WORLD := data/chair/split.json data/table/split.json data/bed/split.json
+
+models-pose: setup-train $(WORLD)  ## retrain and export the camera pose network
+	$(TMT) train pose --data data/chair data/table data/bed --out runs/pose --preset cpu --threads 1 --steps 2000
+	$(TMT) export pose --checkpoint runs/pose/model.pt --out models/pose.onnx
+
+models-material: setup-train $(WORLD)  ## retrain and export the material network (Setting 3)
+	$(TMT) train material --data data/chair data/table data/bed --out runs/material --preset cpu --threads 1 --steps 1500
+	$(TMT) export material --checkpoint runs/material/model.pt --out models/material.onnx
+
+models-translation-%: setup-train data/pairs-%/split.json  ## retrain and export one category's translation network
+	$(TMT) train translation --category $* --data data/pairs-$* --out runs/translation-$* --preset cpu --threads 1
+	$(TMT) export translation --checkpoint runs/translation-$*/model.pt --out models/translation_$*.onnx
+
+models: models-pose models-material models-translation-chair models-translation-table models-translation-bed  ## retrain every model
+	$(PY) -m training.cards models

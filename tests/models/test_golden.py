@@ -1,0 +1,68 @@
+"""The committed ONNX models load in onnxruntime and reproduce their golden outputs.
+
+Each model's sidecar names a small committed input and the outputs torch gave for it at
+export; onnxruntime must match them (parity) and give the same labels.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from services.models import MODELS_DIR, load_model
+from training.pose.angles import decode
+
+TRANSLATIONS = ["translation_chair", "translation_table", "translation_bed"]
+
+
+def _golden(name: str):
+    sidecar = json.loads((MODELS_DIR / f"{name}.json").read_text())
+    golden = sidecar["golden"]
+    inputs = MODELS_DIR / golden["input"]
+    data_in = np.load(inputs)
+    data_out = dict(np.load(MODELS_DIR / golden["output"]))
+    return load_model(name, MODELS_DIR, threads=1), sidecar, data_in, data_out
+
+
+def test_pose_golden():
+    model, sidecar, x, expected = _golden("pose")
+    out = model.run(image=x)
+    for name, value in expected.items():
+        np.testing.assert_allclose(out[name], value, atol=1e-4, rtol=1e-4)
+    assert out["azimuth_logits"].argmax(axis=1).tolist() == sidecar["golden"]["expected_azimuth_bin"]
+    decoded = decode(out, bins=sidecar["azimuth"]["bins"])
+    np.testing.assert_allclose(decoded["azimuth_deg"], sidecar["golden"]["expected_azimuth_deg"], atol=0.05)
+
+
+def test_material_golden():
+    model, sidecar, x, expected = _golden("material")
+    out = model.run(image=x)
+    for name, value in expected.items():
+        np.testing.assert_allclose(out[name], value, atol=1e-4, rtol=1e-4)
+    assert out["category_logits"].argmax(axis=1).tolist() == sidecar["golden"]["expected_category"]
+    assert out["material_logits"].argmax(axis=1).tolist() == sidecar["golden"]["expected_material"]
+    assert len(sidecar["materials"]["ids"]) == 600 and sidecar["materials"]["ids"] == list(range(600))
+
+
+@pytest.mark.parametrize("name", TRANSLATIONS)
+def test_translation_golden(name):
+    model, sidecar, inputs, expected = _golden(name)
+    n_classes = sidecar["labels"]["count"]
+    onehot = np.moveaxis(np.eye(n_classes, dtype=np.float32)[inputs["projection_labels"]], -1, 1)
+    out = model.run(projection_onehot=onehot, exemplar=inputs["exemplar"])
+    tol = sidecar["golden"]
+    np.testing.assert_allclose(out["translated_color"], expected["translated_color"], atol=tol["atol"], rtol=tol["rtol"])
+    np.testing.assert_allclose(out["warped_color"], expected["warped_color"], atol=tol["atol"], rtol=tol["rtol"])
+    labels = out["translated_segmentation"].argmax(axis=1)
+    assert (labels == expected["translated_labels"]).mean() > 0.995  # ties may flip a stray pixel
+
+
+@pytest.mark.parametrize("name", ["pose", "material", *TRANSLATIONS])
+def test_sidecar_says_what_inference_needs(name):
+    sidecar = json.loads((MODELS_DIR / f"{name}.json").read_text())
+    assert sidecar["input_size"] > 0
+    assert sidecar["metrics"], "held-out metrics belong in the sidecar"
+    model = load_model(name, MODELS_DIR, threads=1)
+    assert all(isinstance(i.shape[0], str) for i in model.session.get_inputs())  # a dynamic batch axis

@@ -1,0 +1,123 @@
+"""Model cards (``models/<name>.md``) written from each model's sidecar, so the figures in a card
+are the ones measured at export. Run: ``python -m training.cards models``."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+RETRAIN = {
+    "pose": "make models-pose",
+    "material": "make models-material",
+    "translation_chair": "make models-translation-chair",
+    "translation_table": "make models-translation-table",
+    "translation_bed": "make models-translation-bed",
+}
+
+WHAT = {
+    "pose": (
+        "Camera pose of a photo (paper supplement 2.1, after DISN): a ResNet-style feature extractor with an "
+        "azimuth-bin classifier (24 bins), an azimuth (sin, cos) regressor, and elevation and field-of-view "
+        "regressors, on the object-centred crop of the photo cut out over white."
+    ),
+    "material": (
+        "Material prediction (paper section 4.2): a ResNet-style backbone on the colour crop plus the part mask "
+        "(4 channels), an FC layer to a 128-D embedding, and heads for the 5 material categories and the 600 "
+        "library materials; trained in the paper's Setting 3 (metric learning with the triplet and similarity "
+        "losses over the perceptual distance matrix D, then L_cat + L_mat + L_dis)."
+    ),
+    "translation": (
+        "Image translation for one category (paper section 4.1, CoCosNet-style): domain adaptors for the one-hot "
+        "semantic projection and the exemplar photo into a shared feature space at 1/4 resolution, a cosine "
+        "correspondence (centred, normalised features, softmax temperature 0.01) that warps the photo into the "
+        "projection's layout and the projection's labels into the photo's, and a U-Net generator that refines the "
+        "warped colour into Ô_c."
+    ),
+}
+
+SIMPLIFICATIONS = {
+    "pose": [
+        "128 px input and a 1.3 M-parameter network instead of DISN's VGG at 224 px; trained 2,000 steps of batch 32 "
+        "on 5,130 renders of our generated furniture (the paper: real photos with annotated poses).",
+        "Distance is not estimated: every crop is object-centred, so the pipeline frames the shape from the "
+        "predicted field of view instead (the fov head is about chance, 6 degrees median error).",
+    ],
+    "material": [
+        "A ResNet-18-like network (3.2 M parameters) at 128 px instead of ResNet-34 at 224 px pretrained on "
+        "ImageNet; no pretrained weights exist here, so it learns from scratch.",
+        "1,500 steps of batch 48 (about 3 epochs of 26k part crops) instead of the paper's 220 epochs: the "
+        "largest gap to the paper, and the first thing a GPU run (`--preset gpu`) would close.",
+        "L_dis is computed on D divided by its mean off-diagonal distance, so alpha5 = 10 does not swamp the "
+        "cross-entropies (raw D averages about 35 Lab units).",
+    ],
+    "translation": [
+        "128 px input with 32 x 32 features (a 1,024 x 1,024 correlation, about 10 ms for both warps in "
+        "onnxruntime) instead of 256 px with 64 x 64 (4,096 x 4,096, about 30 ms for one warp here); legs and slats "
+        "thinner than 4 px at 128 px blur in the warp.",
+        "No VGG exists here: the feature loss uses a frozen random convolution stack (see the sidecar's "
+        "feature_loss_network) and the rendered ground truth Ô_c supervises the output directly; no adversarial "
+        "term and no context loss.",
+        "900 steps of batch 4 on a few hundred generated pairs per category.",
+    ],
+}
+
+
+def _fmt(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def _flatten(metrics: dict, prefix: str = "") -> list[tuple[str, object]]:
+    rows = []
+    for key, value in metrics.items():
+        if isinstance(value, dict):
+            rows += _flatten(value, f"{prefix}{key}.")
+        elif not isinstance(value, list):
+            rows.append((prefix + key, value))
+    return rows
+
+
+def card(name: str, sidecar: dict) -> str:
+    kind = "translation" if name.startswith("translation") else name
+    training = sidecar.get("training", {})
+    seconds = training.get("train_seconds") or training.get("train_s") or training.get("wall_seconds")
+    lines = [
+        f"# {name}",
+        "",
+        WHAT[kind],
+        "",
+        f"- File: `models/{sidecar['onnx']}` (ONNX opset {sidecar.get('opset')}, dynamic batch axis), sidecar "
+        f"`models/{name}.json` (input size {sidecar['input_size']}, normalisation, vocabularies, metrics).",
+        f"- Retrain from scratch: `{RETRAIN[name]}` (the Makefile lists the data and training commands).",
+        f"- Training time on this machine (2 CPU cores): {_fmt(seconds / 60.0) if seconds else 'see sidecar'} minutes"
+        f" for {training.get('steps')} steps.",
+        f"- Parity onnxruntime vs torch at export: {json.dumps(sidecar.get('parity'))[:300]}",
+        "",
+        "## Held-out metrics",
+        "",
+        "| metric | value |",
+        "|---|---|",
+    ]
+    metrics = sidecar.get("metrics") or {}
+    for key, value in _flatten(metrics):
+        lines.append(f"| {key} | {_fmt(value)} |")
+    lines += ["", "## What was simplified, and what it costs", ""]
+    lines += [f"- {s}" for s in SIMPLIFICATIONS[kind]]
+    lines.append("")
+    return "\n".join(lines)
+
+
+def main(models_dir: str) -> int:
+    directory = Path(models_dir)
+    for name in RETRAIN:
+        sidecar_path = directory / f"{name}.json"
+        if sidecar_path.exists():
+            (directory / f"{name}.md").write_text(card(name, json.loads(sidecar_path.read_text())))
+            print(f"wrote {directory / f'{name}.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1] if len(sys.argv) > 1 else "models"))
