@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from export.textured import PartMaterials, textured_glb
-from services.assign import assign_parts
+from services.assign import RegionPrediction, assign_parts
 from services.models import OnnxModel, load_model
 from services.oversegment import material_regions, superpixels
 from services.photo import load_photo, prepare_photo, separate_object
@@ -25,7 +25,7 @@ from services.previews import render_previews
 from services.projection import render_parts, semantic_projection
 from services.translation import translate
 from tmt.errors import InputError
-from tmt.labels import CATEGORIES
+from tmt.labels import CATEGORIES, vocabulary
 from tmt.render.renderer import RenderPart, ShapeRenderer
 from tmt.shapes import Shape, read_glb
 
@@ -224,9 +224,6 @@ class TransferPipeline:
 
         exemplar_probs = predict_regions(self.material, photo_rgb, photo_mask, [r.mask for r in regions])
         projection_probs = predict_regions(self.material, translation.color, proj_parts >= 0, proj_masks)
-
-        from services.assign import RegionPrediction
-        from tmt.labels import vocabulary
 
         vocab = vocabulary(shape.category)
         exemplar_regions: dict[str, list[RegionPrediction]] = {}

@@ -25,6 +25,8 @@ from tmt.render.renderer import RenderPart, ShapeRenderer
 from tmt.shapes import generate_shape, write_glb
 
 SAMPLES = REPO / "samples"
+# Measured with the committed models (see the issue note); a floor well above the 5-way chance level.
+SHARED_CATEGORY_FLOOR = 0.5
 REPORT_PART_KEYS = {"name", "label", "material_id", "material_name", "category", "confidence", "source", "alternatives"}
 
 
@@ -187,3 +189,21 @@ def test_missing_models_exit_1_with_a_clear_message(tmp_path):
                 "--out", str(tmp_path / "o.glb"), "--models", str(tmp_path))
     assert proc.returncode == 1
     assert "pose.onnx is missing" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_parts_shared_with_the_exemplar_get_its_material_category(pipeline, library, tmp_path):
+    """On generated pairs with known truth: across chairs, tables and beds of other structures, the parts
+    whose label the exemplar also has mostly take the exemplar's material category for that label."""
+    hits = total = 0
+    for k, category in enumerate(["chair", "chair", "chair", "table", "table", "bed"]):
+        photo, truth = _exemplar_photo(library, category, seed=500 + k, azimuth=(-40.0, 25.0, 50.0)[k % 3])
+        shape = generate_shape(category, seed=600 + k)
+        shape_path = tmp_path / f"{category}_{k}.glb"
+        write_glb(shape, shape_path)
+        result = pipeline.run(photo, shape_path, TransferOptions(previews=False))
+        for part in result.report["parts"]:
+            if part["label"] in truth:
+                total += 1
+                hits += part["category"] == truth[part["label"]]
+    assert total >= 20
+    assert hits / total >= SHARED_CATEGORY_FLOOR, f"{hits}/{total} shared parts got the exemplar's category"
