@@ -9,4 +9,5 @@ COPY requirements.lock ./
 RUN pip install -r requirements.lock
 COPY . .
 RUN pip install --no-deps -e . && npm ci --no-audit --no-fund --silent && tmt materials build
+EXPOSE 8000
 CMD ["tmt", "--help"]

@@ -1,5 +1,7 @@
 # The service: Redis (broker and job store, AOF on), the API and N workers sharing one artifact volume.
-# `make demo` starts the same commands natively with the same settings (no Docker engine runs on our machines).
+# `tmt demo --service` (and the integration tests) start the same commands natively with the same
+# settings (no Docker engine runs on our machines). Scale workers with `docker compose up --scale worker=N`.
+# Production settings (TMT_ENVIRONMENT=production, TMT_API_KEYS, TMT_WEBHOOK_SECRET) come from .env.
 services:
   redis:
     image: redis:7
@@ -9,6 +11,9 @@ services:
   api:
     build: .
     command: ["tmt", "serve", "--host", "0.0.0.0", "--port", "8000"]
+    env_file:
+      - path: .env
+        required: false
     environment:
       TMT_REDIS_URL: redis://redis:6379/0
       TMT_STORAGE_DIR: /artifacts
@@ -20,12 +25,17 @@ services:
   worker:
     build: .
     command: ["tmt", "worker", "--concurrency", "1"]
+    env_file:
+      - path: .env
+        required: false
     environment:
       TMT_REDIS_URL: redis://redis:6379/0
       TMT_STORAGE_DIR: /artifacts
     volumes:
       - artifacts:/artifacts
     depends_on: [redis]
+    # A stopped worker finishes its job first; past this, the job is redelivered (acks_late).
+    stop_grace_period: 60s
 volumes:
   redis-data:
   artifacts:

@@ -2,7 +2,7 @@
 # System packages TMT needs: Mesa EGL (offscreen rendering on the CPU), redis-server,
 # Node.js/npm (glTF-Validator) and Chromium (the web page test). Installs only what is missing.
 set -euo pipefail
-packages=(libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libopengl0 redis-server)
+packages=(libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libopengl0 redis-server chromium)
 missing=()
 for p in "${packages[@]}"; do
   dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")

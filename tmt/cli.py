@@ -19,6 +19,8 @@ _COMMAND_MODULES = (
     "tmt.demo",
     "tmt.sample",
     "training.cli",
+    "api.cli",
+    "worker.cli",
 )
 
 

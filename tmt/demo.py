@@ -62,6 +62,10 @@ def run_world_demo(out: Path, views: int = 3, size: int = 384, seed: int = 7) ->
 
 def _demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
+    if args.service:
+        from api.demo import run_service_demo
+
+        return run_service_demo(out)
     if args.world:
         paths = run_world_demo(out, views=args.views, size=args.size, seed=args.seed)
         print("wrote:")
@@ -82,6 +86,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     demo = subparsers.add_parser("demo", help="run the embedded default job on the bundled sample")
     demo.add_argument("--out", default="out/demo")
     demo.add_argument("--world", action="store_true", help="show the synthetic world instead of the transfer")
+    demo.add_argument(
+        "--service", action="store_true",
+        help="start redis-server, a worker and the API on loopback, submit the sample over HTTP, stop them",
+    )
     demo.add_argument("--views", type=int, default=3)
     demo.add_argument("--size", type=int, default=384)
     demo.add_argument("--seed", type=int, default=7)

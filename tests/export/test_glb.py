@@ -80,7 +80,7 @@ def test_extensions_listed():
 
 def test_validator_accepts(tmp_path):
     if shutil.which("node") is None or not (ROOT / "node_modules" / "gltf-validator").exists():
-        pytest.skip("node and gltf-validator are needed")
+        pytest.fail("node and gltf-validator are needed: run `make setup` (npm ci)")
     path = tmp_path / "tri.glb"
     path.write_bytes(_triangle().to_bytes())
     out = subprocess.run(

@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def validate(*files: Path) -> list[dict]:
     if shutil.which("node") is None or not (ROOT / "node_modules" / "gltf-validator").exists():
-        pytest.skip("node and gltf-validator are needed")
+        pytest.fail("node and gltf-validator are needed: run `make setup` (npm ci)")
     out = subprocess.run(
         ["node", "tools/validate_gltf.mjs", *map(str, files)],
         cwd=ROOT,

@@ -1,0 +1,84 @@
+"""FastAPI dependencies as ``Annotated`` aliases, so routes stay short."""
+
+from __future__ import annotations
+
+import hmac
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Annotated
+
+import redis
+from celery import Celery
+from fastapi import Depends, Header
+
+from api.errors import ApiError
+from api.jobs import JobStore, connect
+from api.queue import producer
+from api.storage import Storage
+from api.storage import get_storage as _storage_for
+from tmt.settings import Settings, get_settings
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+
+
+@lru_cache
+def _redis(url: str) -> redis.Redis:
+    return connect(url)
+
+
+def get_redis(settings: SettingsDep) -> redis.Redis:
+    return _redis(settings.redis_url)
+
+
+RedisDep = Annotated[redis.Redis, Depends(get_redis)]
+
+
+def get_store(settings: SettingsDep, client: RedisDep) -> JobStore:
+    return JobStore(client, settings.job_ttl_s)
+
+
+StoreDep = Annotated[JobStore, Depends(get_store)]
+
+
+def get_storage(settings: SettingsDep) -> Storage:
+    return _storage_for(settings)
+
+
+StorageDep = Annotated[Storage, Depends(get_storage)]
+
+
+_producers: dict[str, Celery] = {}
+
+
+def get_celery(settings: SettingsDep) -> Celery:
+    """A Celery app that only sends tasks by name (one per distinct settings; they are created once)."""
+    key = settings.model_dump_json()
+    if key not in _producers:
+        _producers[key] = producer(settings)
+    return _producers[key]
+
+
+CeleryDep = Annotated[Celery, Depends(get_celery)]
+
+
+@dataclass(frozen=True)
+class Tenant:
+    name: str
+
+
+def get_tenant(settings: SettingsDep, authorization: Annotated[str | None, Header()] = None) -> Tenant:
+    """The caller's tenant from ``Authorization: Bearer <key>``."""
+    challenge = {"WWW-Authenticate": "Bearer"}
+    if not authorization:
+        raise ApiError(401, "unauthorized", "send an API key: Authorization: Bearer <key>", headers=challenge)
+    scheme, _, key = authorization.partition(" ")
+    if scheme.lower() != "bearer" or not key.strip():
+        raise ApiError(401, "unauthorized", "use Authorization: Bearer <key>", headers=challenge)
+    key = key.strip()
+    for known, tenant in settings.api_keys.items():
+        if hmac.compare_digest(known.encode(), key.encode()):
+            return Tenant(tenant)
+    raise ApiError(401, "invalid_api_key", "the API key is not valid", headers=challenge)
+
+
+TenantDep = Annotated[Tenant, Depends(get_tenant)]

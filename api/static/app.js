@@ -1,0 +1,204 @@
+// The TMT web page: choose or drop a photo and a GLB, submit, follow the job's events, show the result.
+// Requests carry the API key in an Authorization header, so downloads go through fetch() and blob URLs.
+
+const $ = (id) => document.getElementById(id);
+const STAGES = ["load", "segment", "pose", "projection", "translation", "predict", "assign", "export", "previews"];
+const chosen = { photo: null, shape: null };
+let blobUrls = [];
+
+function setState(state) { document.body.dataset.state = state; }
+function key() { return $("api-key").value.trim(); }
+function auth() { return { Authorization: `Bearer ${key()}` }; }
+
+function showError(text) {
+  const el = $("error");
+  el.textContent = text;
+  el.hidden = !text;
+}
+
+async function errorText(response) {
+  try {
+    const body = await response.json();
+    if (body.error) return `${body.error.message} (${body.error.code})`;
+  } catch (_) { /* not JSON */ }
+  return `the server answered HTTP ${response.status}`;
+}
+
+function choose(kind, file) {
+  chosen[kind] = file;
+  if (kind === "photo") {
+    const img = $("photo-preview");
+    img.src = URL.createObjectURL(file);
+    img.hidden = false;
+  } else {
+    $("shape-name").textContent = file.name || "shape.glb";
+  }
+}
+
+for (const kind of ["photo", "shape"]) {
+  $(kind).addEventListener("change", (e) => { if (e.target.files[0]) choose(kind, e.target.files[0]); });
+  const zone = $(`${kind}-drop`);
+  zone.addEventListener("dragover", (e) => { e.preventDefault(); zone.classList.add("over"); });
+  zone.addEventListener("dragleave", () => zone.classList.remove("over"));
+  zone.addEventListener("drop", (e) => {
+    e.preventDefault();
+    zone.classList.remove("over");
+    if (e.dataTransfer.files[0]) choose(kind, e.dataTransfer.files[0]);
+  });
+}
+
+$("api-key").value = localStorage.getItem("tmt-api-key") || "";
+$("api-key").addEventListener("change", () => localStorage.setItem("tmt-api-key", key()));
+
+$("use-sample").addEventListener("click", async () => {
+  showError("");
+  try {
+    const [photo, shape] = await Promise.all(["exemplar.jpg", "chair.glb"].map(async (name) => {
+      const r = await fetch(`/samples/${name}`);
+      if (!r.ok) throw new Error(`could not load the sample ${name} (HTTP ${r.status})`);
+      return new File([await r.blob()], name, { type: r.headers.get("content-type") });
+    }));
+    choose("photo", photo);
+    choose("shape", shape);
+    $("photo").value = "";  // the file pickers no longer name what will be sent
+    $("shape").value = "";
+    $("submit").focus();
+  } catch (err) { showError(err.message); }
+});
+
+function renderStages(job) {
+  const done = STAGES.indexOf(job.progress.stage);
+  $("stages").replaceChildren(...STAGES.map((stage, i) => {
+    const li = document.createElement("li");
+    li.textContent = stage + (i <= done ? " \u2713" : "");
+    if (i <= done) li.className = "done";
+    return li;
+  }));
+  $("progress").value = job.progress.fraction;
+  $("status-text").textContent = `Job ${job.id}: ${job.status}` + (job.progress.stage ? `, ${job.progress.stage} done` : "");
+}
+
+async function followEvents(id, onJob) {
+  // Server-sent events read through fetch (EventSource cannot send an Authorization header).
+  const r = await fetch(`/transfer/${id}/events`, { headers: auth() });
+  if (!r.ok || !r.body) throw new Error(await errorText(r));
+  const reader = r.body.pipeThrough(new TextDecoderStream()).getReader();
+  let buffer = "";
+  for (;;) {
+    const { value, done } = await reader.read();
+    if (done) return;
+    buffer += value;
+    let cut;
+    while ((cut = buffer.indexOf("\n\n")) >= 0) {
+      const block = buffer.slice(0, cut);
+      buffer = buffer.slice(cut + 2);
+      const data = block.split("\n").filter((l) => l.startsWith("data: ")).map((l) => l.slice(6)).join("\n");
+      if (data && block.includes("event: status")) {
+        const job = JSON.parse(data);
+        onJob(job);
+        if (["succeeded", "failed", "canceled"].includes(job.status)) return job;
+      }
+    }
+  }
+}
+
+async function poll(id, onJob) {
+  for (;;) {
+    const r = await fetch(`/transfer/${id}`, { headers: auth() });
+    if (!r.ok) throw new Error(await errorText(r));
+    const job = await r.json();
+    onJob(job);
+    if (["succeeded", "failed", "canceled"].includes(job.status)) return job;
+    await new Promise((ok) => setTimeout(ok, 700));
+  }
+}
+
+async function blobOf(path) {
+  const r = await fetch(path, { headers: auth() });
+  if (!r.ok) throw new Error(await errorText(r));
+  const url = URL.createObjectURL(await r.blob());
+  blobUrls.push(url);
+  return url;
+}
+
+function figure(src, caption) {
+  const fig = document.createElement("figure");
+  const img = document.createElement("img");
+  img.src = src;
+  img.alt = caption;
+  const cap = document.createElement("figcaption");
+  cap.textContent = caption;
+  fig.append(img, cap);
+  return fig;
+}
+
+async function showResult(job) {
+  const viewer = $("viewer");
+  viewer.addEventListener("load", () => { document.body.dataset.viewer = "loaded"; }, { once: true });
+  viewer.addEventListener("error", (e) => showError(`the 3D viewer could not show the result: ${e.detail?.type || "error"}`), { once: true });
+  const glb = await blobOf(job.links.result);
+  viewer.src = glb;
+  $("download-glb").href = glb;
+  const reportUrl = await blobOf(job.links.report);
+  $("download-report").href = reportUrl;
+  const report = await (await fetch(reportUrl)).json();
+  const rows = report.parts.map((p) => {
+    const tr = document.createElement("tr");
+    const alternatives = p.alternatives.map((a) => `${a.material_id} (${a.category}, ${a.score.toFixed(3)})`).join(", ");
+    for (const text of [p.name, p.label, `${p.material_name} (${p.category})`, p.confidence.toFixed(3), alternatives]) {
+      const td = document.createElement("td");
+      td.textContent = text;
+      tr.append(td);
+    }
+    return tr;
+  });
+  $("parts").tBodies[0].replaceChildren(...rows);
+  const figures = [figure($("photo-preview").src, "your photo")];
+  for (const [name, link] of Object.entries(job.links.previews)) figures.push(figure(await blobOf(link), name.replaceAll("_", " ")));
+  $("previews").replaceChildren(...figures);
+  $("result").hidden = false;
+  setState("done");
+}
+
+$("submit-form").addEventListener("submit", async (e) => {
+  e.preventDefault();
+  showError("");
+  if (!key()) { showError("Enter your API key."); $("api-key").focus(); return; }
+  if (!chosen.photo || !chosen.shape) { showError("Choose a photo and a shape first, or use the bundled sample."); return; }
+  blobUrls.forEach((u) => URL.revokeObjectURL(u));
+  blobUrls = [];
+  $("result").hidden = true;
+  delete document.body.dataset.viewer;
+  const form = new FormData();
+  form.append("photo", chosen.photo, chosen.photo.name || "photo");
+  form.append("shape", chosen.shape, chosen.shape.name || "shape.glb");
+  const category = $("category").value;
+  form.append("options", JSON.stringify(category ? { category } : {}));
+  $("submit").disabled = true;
+  setState("submitting");
+  try {
+    const r = await fetch("/transfer", { method: "POST", headers: auth(), body: form });
+    if (r.status !== 202) throw new Error(await errorText(r));
+    let job = await r.json();
+    setState("running");
+    renderStages(job);
+    try {
+      job = (await followEvents(job.id, renderStages)) || (await poll(job.id, renderStages));
+    } catch (_) {
+      job = await poll(job.id, renderStages); // a proxy that buffers streams: fall back to polling
+    }
+    if (job.status === "succeeded") {
+      await showResult(job);
+    } else {
+      setState("failed");
+      showError(job.error ? `The job failed: ${job.error.message} (${job.error.code})` : `The job was ${job.status}.`);
+    }
+  } catch (err) {
+    setState("failed");
+    showError(err.message);
+  } finally {
+    $("submit").disabled = false;
+  }
+});
+
+setState("idle");

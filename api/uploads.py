@@ -1,0 +1,82 @@
+"""Checks on an upload that are cheap enough to answer at once with a 4xx (the worker checks the rest:
+the photo's decoding, the GLB's structure and face count, with the pipeline's own error codes)."""
+
+from __future__ import annotations
+
+import io
+import warnings
+
+from fastapi import UploadFile
+
+from api.errors import ApiError
+
+PHOTO_TYPES = {"image/jpeg", "image/png", "image/webp"}
+SHAPE_TYPES = {"model/gltf-binary"}
+GENERIC_TYPES = {"", "application/octet-stream", "binary/octet-stream"}
+
+
+def read_limited(upload: UploadFile, field: str, max_bytes: int) -> bytes:
+    data = upload.file.read(max_bytes + 1)
+    if len(data) > max_bytes:
+        raise ApiError(
+            413, "upload_too_large", f"{field} is larger than the limit of {max_bytes / 1e6:g} MB", field
+        )
+    if not data:
+        raise ApiError(422, f"{field}_empty", f"{field} is empty (zero bytes)", field)
+    return data
+
+
+def photo_kind(data: bytes) -> str | None:
+    if data[:3] == b"\xff\xd8\xff":
+        return "jpeg"
+    if data[:8] == b"\x89PNG\r\n\x1a\n":
+        return "png"
+    if data[:4] == b"RIFF" and data[8:12] == b"WEBP":
+        return "webp"
+    return None
+
+
+def check_photo(upload: UploadFile, max_bytes: int, max_pixels: int) -> bytes:
+    declared = (upload.content_type or "").split(";")[0].strip().lower()
+    if declared not in PHOTO_TYPES | GENERIC_TYPES:
+        raise ApiError(
+            415,
+            "photo_unsupported_type",
+            f"photo was sent as {declared}; send a JPEG, PNG or WebP image",
+            "photo",
+        )
+    data = read_limited(upload, "photo", max_bytes)
+    kind = photo_kind(data)
+    if kind is None:
+        raise ApiError(415, "photo_unsupported_format", "photo is not a JPEG, PNG or WebP image", "photo")
+    # The header alone gives the size: a decompression bomb is refused before anything decodes it.
+    from PIL import Image
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            width, height = Image.open(io.BytesIO(data)).size
+    except Image.DecompressionBombError:
+        width, height = max_pixels + 1, 1
+    except (OSError, ValueError, SyntaxError, EOFError):  # a damaged header: the worker reports photo_corrupt
+        return data
+    if width * height > max_pixels:
+        raise ApiError(
+            422,
+            "photo_too_many_pixels",
+            f"photo is {width} x {height} pixels; photos up to {max_pixels / 1e6:g} megapixels are accepted",
+            "photo",
+        )
+    return data
+
+
+def check_shape(upload: UploadFile, max_bytes: int) -> bytes:
+    declared = (upload.content_type or "").split(";")[0].strip().lower()
+    if declared not in SHAPE_TYPES | GENERIC_TYPES:
+        raise ApiError(
+            415, "shape_unsupported_type", f"shape was sent as {declared}; send a binary glTF (.glb)", "shape"
+        )
+    data = read_limited(upload, "shape", max_bytes)
+    if data[:4] != b"glTF":
+        raise ApiError(415, "shape_not_glb", "shape is not a binary glTF (.glb) file", "shape")
+    return data

@@ -1,0 +1,92 @@
+"""POST/GET/DELETE /transfer in process: queued jobs (no worker), limits, idempotency, isolation, errors."""
+
+from __future__ import annotations
+
+from tests.integration.stack import sample_files
+
+
+def test_submit_records_stores_and_queues(client, settings, redis_server):
+    r = client.post("/transfer", files=sample_files())
+    assert r.status_code == 202
+    job = r.json()
+    assert job["status"] == "queued" and r.headers["Location"] == f"/transfer/{job['id']}"
+    assert (settings.storage_dir / "alpha" / job["id"] / "input" / "shape.glb").is_file()
+    assert redis_server.client.llen(settings.queue) == 1  # one message, by task name, the job id its argument
+    assert client.get(f"/transfer/{job['id']}").json()["status"] == "queued"
+    r = client.get(f"/transfer/{job['id']}/result.glb")
+    assert r.status_code == 409 and r.json()["error"]["code"] == "result_not_ready"
+
+
+def test_list_is_newest_first_and_paginated(client):
+    ids = [client.post("/transfer", files=sample_files()).json()["id"] for _ in range(2)]
+    page = client.get("/transfer", params={"limit": 1}).json()
+    assert page["count"] == 2 and [j["id"] for j in page["data"]] == [ids[1]]
+    page = client.get("/transfer", params={"limit": 1, "offset": 1}).json()
+    assert [j["id"] for j in page["data"]] == [ids[0]]
+
+
+def test_cancel_queued_frees_the_slot_and_removes_files(client, settings):
+    jobs = [client.post("/transfer", files=sample_files()).json() for _ in range(2)]
+    r = client.post("/transfer", files=sample_files())
+    assert r.status_code == 429 and r.json()["error"]["code"] == "too_many_open_jobs"
+    r = client.delete(f"/transfer/{jobs[0]['id']}")
+    assert r.status_code == 200 and r.json()["status"] == "canceled" and r.json()["finished_at"]
+    assert not (settings.storage_dir / "alpha" / jobs[0]["id"]).exists()
+    assert client.post("/transfer", files=sample_files()).status_code == 202
+
+
+def test_idempotency_key_is_per_tenant(client):
+    h = {"Idempotency-Key": "k1"}
+    a = client.post("/transfer", files=sample_files(), headers=h).json()
+    b = client.post("/transfer", files=sample_files(), headers={**h, "Authorization": "Bearer kb"}).json()
+    assert a["id"] != b["id"]
+    assert client.post("/transfer", files=sample_files(), headers=h).json()["id"] == a["id"]
+
+
+def test_other_tenant_sees_404(client):
+    job = client.post("/transfer", files=sample_files()).json()
+    other = {"Authorization": "Bearer kb"}
+    for method, path in (("GET", ""), ("GET", "/events"), ("GET", "/report.json"), ("DELETE", "")):
+        r = client.request(method, f"/transfer/{job['id']}{path}", headers=other)
+        assert r.status_code == 404 and r.json()["error"]["code"] == "not_found"
+
+
+def test_callback_url_must_be_public_unless_allowed(client):
+    r = client.post(
+        "/transfer", files=sample_files(), data={"options": '{"callback_url": "http://127.0.0.1:9/x"}'}
+    )
+    assert r.status_code == 422 and r.json()["error"] == {
+        "code": "callback_url_not_allowed",
+        "field": "options.callback_url",
+        "message": "the callback host 127.0.0.1 resolves to a non-public address (127.0.0.1)",
+    }
+
+
+def test_upload_limit_is_per_file(client):
+    files = sample_files()
+    files["photo"] = ("p.jpg", files["photo"][1] + b"\0" * 500_000, "image/jpeg")
+    r = client.post("/transfer", files=files)
+    assert r.status_code == 413 and r.json()["error"]["field"] == "photo"
+
+
+def test_unexpected_fault_is_500_without_traceback(client):
+    from api.deps import get_store
+
+    def broken():
+        raise RuntimeError("secret internals")
+
+    client.app.dependency_overrides[get_store] = broken
+    r = client.get("/transfer/x", headers={"X-Request-ID": "req-123"})
+    assert r.status_code == 500 and r.headers["X-Request-ID"] == "req-123"
+    assert r.json()["error"]["code"] == "internal_error" and "req-123" in r.json()["error"]["message"]
+    assert "secret internals" not in r.text and "Traceback" not in r.text
+
+
+def test_openapi_documents_the_routes(client):
+    spec = client.get("/openapi.json").json()
+    assert {"/transfer", "/transfer/{job_id}", "/transfer/{job_id}/events", "/readyz", "/metrics"} <= set(
+        spec["paths"]
+    )
+    assert spec["paths"]["/transfer"]["post"]["summary"].startswith("Submit a photo")
+    assert client.get("/vendor/model-viewer.min.js").status_code == 200
+    assert "<model-viewer" in client.get("/").text

@@ -1,0 +1,84 @@
+// Drives the web page in headless Chromium (Debian's) with playwright-core: a refused upload shown in words,
+// then the bundled sample by keyboard, submit, follow the stages, the rendered result.
+// Usage: node tests/web/drive_page.mjs URL API_KEY OUT_DIR   (prints one JSON line of findings)
+import { mkdtempSync, rmSync } from "node:fs";
+import { tmpdir } from "node:os";
+import { join } from "node:path";
+import { chromium } from "playwright-core";
+
+const [url, apiKey, outDir] = process.argv.slice(2);
+const profile = mkdtempSync(join(tmpdir(), "tmt-chromium-"));
+const context = await chromium.launchPersistentContext(profile, {
+  executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
+  headless: true,
+  args: [
+    "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+    "--disable-sync", "--no-first-run",
+    // WebGL on the CPU for <model-viewer>: SwiftShader must be asked for explicitly in current Chromium.
+    "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
+  ],
+  viewport: { width: 1200, height: 1600 },
+});
+const found = { consoleErrors: [], stateSeen: [] };
+try {
+  const page = context.pages()[0] || (await context.newPage());
+  page.on("console", (m) => { if (m.type() === "error") found.consoleErrors.push(m.text()); });
+  page.on("pageerror", (e) => found.consoleErrors.push(String(e)));
+  const external = [];
+  page.on("request", (r) => { if (!r.url().startsWith(url) && !r.url().startsWith("blob:") && !r.url().startsWith("data:")) external.push(r.url()); });
+  await page.goto(url);
+  found.title = await page.title();
+  found.modelViewerDefined = await page.evaluate(async () => {
+    await customElements.whenDefined("model-viewer");
+    return true;
+  });
+
+  // Errors in words: no key, then a text file as the photo.
+  await page.click("#submit");
+  found.noKeyError = await page.textContent("#error");
+  await page.fill("#api-key", apiKey);
+  await page.setInputFiles("#photo", { name: "notes.txt", mimeType: "text/plain", buffer: Buffer.from("hello") });
+  await page.setInputFiles("#shape", { name: "notes.glb", mimeType: "model/gltf-binary", buffer: Buffer.from("glTF....") });
+  await page.click("#submit");
+  await page.waitForSelector("body[data-state=failed]");
+  found.badUploadError = await page.textContent("#error");
+
+  // The keyboard path: focus "use the bundled sample", Enter; focus moves to submit; Enter.
+  await page.focus("#use-sample");
+  await page.keyboard.press("Enter");
+  await page.waitForFunction(() => document.activeElement && document.activeElement.id === "submit");
+  await page.keyboard.press("Enter");
+  await page.waitForSelector("body[data-state=running]", { timeout: 30000 });
+  // Record the stages as the page shows them.
+  const stages = new Set();
+  while (true) {
+    const state = await page.evaluate(() => document.body.dataset.state);
+    const text = await page.textContent("#status-text");
+    stages.add(text.replace(/^Job \w+: /, ""));
+    if (state !== "running") break;
+    await page.waitForTimeout(100);
+  }
+  found.statusTexts = [...stages];
+  found.finalState = await page.evaluate(() => document.body.dataset.state);
+  found.error = await page.textContent("#error");
+  await page.waitForSelector("body[data-viewer=loaded]", { timeout: 60000 });
+  // Let model-viewer draw a few frames, then take the viewer's picture.
+  await page.evaluate(() => new Promise((ok) => requestAnimationFrame(() => requestAnimationFrame(() => setTimeout(ok, 500)))));
+  found.viewer = await page.evaluate(() => {
+    const v = document.getElementById("viewer");
+    return { loaded: v.loaded, modelVisible: v.modelIsVisible, src: v.src.slice(0, 5) };
+  });
+  await page.locator("#viewer").screenshot({ path: join(outDir, "viewer.png") });
+  found.partRows = await page.locator("#parts tbody tr").count();
+  found.firstPart = await page.locator("#parts tbody tr").first().innerText();
+  found.previews = await page.evaluate(() => [...document.querySelectorAll("#previews img")].map((i) => ({ alt: i.alt, w: i.naturalWidth })));
+  found.downloadHref = await page.getAttribute("#download-glb", "href");
+  found.external = external;
+  await page.screenshot({ path: join(outDir, "page.png"), fullPage: true });
+} catch (err) {
+  found.exception = String(err && err.stack || err);
+} finally {
+  await context.close();
+  rmSync(profile, { recursive: true, force: true });
+}
+console.log(JSON.stringify(found));

@@ -1,0 +1,51 @@
+"""The web page in headless Chromium, from upload to the rendered result (tests/web/drive_page.mjs)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from tests.conftest import REPO
+
+CHROMIUM = os.environ.get("CHROMIUM", "/usr/bin/chromium")
+
+
+def test_page_from_upload_to_rendered_result(stack, tmp_path):
+    assert os.path.exists(CHROMIUM), "chromium is not installed (scripts/setup-system.sh installs it)"
+    assert (REPO / "node_modules" / "playwright-core").is_dir(), "run npm ci (make setup)"
+    proc = subprocess.run(
+        ["node", str(REPO / "tests" / "web" / "drive_page.mjs"), stack.url, "key-w", str(tmp_path)],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=150,
+        env={**os.environ, "CHROMIUM": CHROMIUM},
+    )
+    assert proc.stdout.strip(), proc.stderr
+    found = json.loads(proc.stdout.strip().splitlines()[-1])
+    if os.environ.get("TMT_KEEP_STACK"):
+        shutil.copytree(tmp_path, stack.root / "web", dirs_exist_ok=True)
+    assert "exception" not in found, found
+    assert found["modelViewerDefined"] and not found["external"], found  # model-viewer from the app, no CDN
+    assert "API key" in found["noKeyError"]
+    assert "photo_unsupported_type" in found["badUploadError"] and "text/plain" in found["badUploadError"]
+    assert found["finalState"] == "done" and not found["error"], found
+    assert any("running" in t for t in found["statusTexts"]), found["statusTexts"]
+    assert found["viewer"]["loaded"] and found["viewer"]["src"] == "blob:", found["viewer"]
+    assert found["partRows"] == 8 and "leg" in found["firstPart"]
+    assert len(found["previews"]) >= 4 and all(p["w"] > 0 for p in found["previews"]), found["previews"]
+    assert found["downloadHref"].startswith("blob:")
+    # The viewer drew the model: many colours, not just its flat background.
+    shot = np.asarray(Image.open(tmp_path / "viewer.png").convert("RGB"))
+    colours = len(np.unique(shot.reshape(-1, 3), axis=0))
+    background = (shot == np.array([238, 238, 238])).all(axis=2).mean()
+    assert colours > 200 and background < 0.97, (colours, background)
+    # The only failed request is the refused upload above (415); no script errors.
+    unexpected = [e for e in found["consoleErrors"] if "status of 415" not in e]
+    assert not unexpected, found["consoleErrors"]

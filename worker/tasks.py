@@ -1,0 +1,182 @@
+"""The tasks: thin wrappers that load inputs by job id, call the pipeline and record the outcome.
+
+Every write is keyed by the job id (the record's fields, ``<tenant>/<job>/...`` files), so a job whose
+worker was killed runs again from the start and ends in the same state: nothing is lost or doubled.
+Bad input fails the job at once with the pipeline's code; only transient I/O (Redis, the storage
+volume) is retried, with back-off.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import tempfile
+import time
+from pathlib import Path
+
+import redis
+from celery.exceptions import SoftTimeLimitExceeded
+
+from api.jobs import OPEN, TERMINAL, Job, JobStore
+from api.queue import TRANSFER_TASK, WEBHOOK_TASK
+from api.storage import get_storage
+from tmt.errors import InputError
+from worker.celery_app import celery_app, settings, state
+
+log = logging.getLogger("tmt.worker")
+TRANSIENT = (redis.ConnectionError, redis.TimeoutError)
+MAX_RETRIES = 5
+
+
+class JobCanceled(Exception):
+    """The job was canceled while it ran."""
+
+
+def _store() -> JobStore:
+    return JobStore(state.redis, settings.job_ttl_s)
+
+
+def _field(err: InputError, job: Job) -> str | None:
+    if err.source == "category":
+        return "options.category"
+    if err.source == job.inputs.get("photo"):
+        return "photo"
+    if err.source == job.inputs.get("shape"):
+        return "shape"
+    return None
+
+
+def _pipeline_options(job: Job):
+    from services.pipeline import TransferOptions
+
+    o = job.options
+    return TransferOptions(
+        category=o.get("category"),
+        seed=int(o.get("seed", 0)),
+        previews=bool(o.get("previews", True)),
+        preview_size=int(o.get("preview_size", 256)),
+        max_faces=settings.max_shape_faces,
+        max_pixels=settings.max_image_pixels,
+    )
+
+
+def _encode_previews(previews: dict) -> dict[str, bytes]:
+    from services.cli import save_previews
+
+    with tempfile.TemporaryDirectory() as tmp:
+        return {p.stem: p.read_bytes() for p in save_previews(previews, Path(tmp))}
+
+
+@celery_app.task(name=TRANSFER_TASK, bind=True, acks_late=True, reject_on_worker_lost=True)
+def transfer(self, job_id: str) -> str:
+    """Run one transfer job; returns its final status."""
+    store, storage = _store(), get_storage(settings)
+    try:
+        job = store.get(job_id)
+        if job is None or job.status not in OPEN:
+            return job.status if job else "missing"  # canceled, deleted, or a redelivery of a finished job
+        if not store.start(job):
+            return "canceled"
+        photo = storage.get(job.tenant, job.id, "input/photo")
+        shape = storage.get(job.tenant, job.id, "input/shape.glb")
+    except TRANSIENT + (OSError,) as err:
+        raise self.retry(
+            exc=err, countdown=min(30, 2**self.request.retries), max_retries=MAX_RETRIES
+        ) from err
+    if photo is None or shape is None:
+        store.fail(job, "input_missing", "the uploaded files are no longer in storage")
+        return "failed"
+
+    clock = [time.perf_counter()]
+
+    def progress(stage: str, fraction: float) -> None:
+        now = time.perf_counter()
+        store.record_stage(stage, now - clock[0])
+        if not store.progress(job, stage, fraction):
+            raise JobCanceled(job.id)
+        if settings.stage_delay_s:
+            time.sleep(settings.stage_delay_s)
+        clock[0] = time.perf_counter()
+
+    try:
+        result = state.pipeline.run(
+            photo,
+            shape,
+            _pipeline_options(job),
+            photo_name=job.inputs.get("photo", "photo"),
+            shape_name=job.inputs.get("shape", "shape"),
+            progress=progress,
+        )
+    except InputError as err:
+        store.fail(job, err.code, err.message, _field(err, job))
+        _notify(job.id)
+        return "failed"
+    except JobCanceled:
+        storage.delete_job(job.tenant, job.id)
+        return "canceled"
+    except SoftTimeLimitExceeded:
+        store.fail(job, "job_timeout", f"the job ran longer than {settings.task_soft_time_limit_s} s")
+        _notify(job.id)
+        return "failed"
+    except TRANSIENT as err:
+        raise self.retry(
+            exc=err, countdown=min(30, 2**self.request.retries), max_retries=MAX_RETRIES
+        ) from err
+    except Exception:
+        log.exception("job %s failed", job.id)
+        store.fail(job, "internal_error", f"the transfer failed inside the worker; quote job id {job.id}")
+        _notify(job.id)
+        return "failed"
+
+    try:
+        storage.put(job.tenant, job.id, "result.glb", result.glb)
+        storage.put(job.tenant, job.id, "report.json", json.dumps(result.report, indent=2).encode())
+        previews = _encode_previews(result.previews)
+        for name, data in previews.items():
+            storage.put(job.tenant, job.id, f"previews/{name}.png", data)
+    except OSError as err:
+        raise self.retry(
+            exc=err, countdown=min(30, 2**self.request.retries), max_retries=MAX_RETRIES
+        ) from err
+    if not store.succeed(job, sorted(previews)):
+        storage.delete_job(job.tenant, job.id)  # canceled while the files were written
+        return "canceled"
+    _notify(job.id)
+    return "succeeded"
+
+
+def _notify(job_id: str) -> None:
+    job = _store().get(job_id)
+    if job and job.options.get("callback_url") and job.status in TERMINAL:
+        celery_app.send_task(WEBHOOK_TASK, args=[job_id])
+
+
+@celery_app.task(name=WEBHOOK_TASK, bind=True, acks_late=True, reject_on_worker_lost=True)
+def webhook(self, job_id: str) -> str:
+    """POST the finished job's JSON to its callback URL, retried with back-off on transient faults."""
+    import httpx
+
+    from api.schemas import TransferPublic
+    from api.webhook import CallbackURLError, check_callback_url, deliver
+
+    job = _store().get(job_id)
+    if job is None or not job.options.get("callback_url"):
+        return "skipped"
+    url = job.options["callback_url"]
+    try:
+        check_callback_url(url, settings.webhook_allow_private)
+    except CallbackURLError as err:
+        log.warning("webhook for job %s not sent: %s", job_id, err)
+        return "refused"
+    payload = TransferPublic.from_job(job).model_dump(mode="json")
+    backoff = settings.webhook_backoff_s * 2**self.request.retries
+    try:
+        status = deliver(url, payload, settings.webhook_secret, settings.webhook_timeout_s)
+    except httpx.HTTPError as err:
+        raise self.retry(exc=err, countdown=backoff, max_retries=settings.webhook_retries) from err
+    if status >= 500 or status == 429:
+        raise self.retry(countdown=backoff, max_retries=settings.webhook_retries)
+    if status >= 400:
+        log.warning("webhook for job %s refused by the receiver: HTTP %d", job_id, status)
+        return "rejected"
+    return "delivered"
