@@ -179,6 +179,13 @@ def _bench_uv(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_models(args: argparse.Namespace) -> int:
+    from training.bench import bench_models
+
+    _write(args.json, bench_models(args.models, args.runs, batch=args.batch))
+    return 0
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     bench = subparsers.add_parser("bench", help="benchmarks that print figures and write JSON")
     sub = bench.add_subparsers(dest="bench_command", metavar="SUBCOMMAND", required=True)
@@ -196,6 +203,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     uv.add_argument("--faces", type=int, default=20_000)
     uv.add_argument("--json", default="out/bench/uv.json")
     uv.set_defaults(func=_bench_uv)
+    models = sub.add_parser("models", help="per-model latency: onnxruntime vs torch eager, batch 1 and a typical batch")
+    models.add_argument("--models", default="models")
+    models.add_argument("--runs", default="runs", help="training runs with model.pt (torch side; from make models)")
+    models.add_argument("--batch", type=int, default=8)
+    models.add_argument("--json", default="out/bench/models.json")
+    models.set_defaults(func=_bench_models)
     transfer = sub.add_parser("transfer", help="tmt transfer warm and cold: per-stage ms, p50/p95, peak memory")
     transfer.add_argument("--runs", type=int, default=10)
     transfer.add_argument("--models", default=None, help="model directory (default: models/)")
