@@ -144,6 +144,9 @@ def _grabcut(rgb: np.ndarray, rough: np.ndarray, sure: np.ndarray, background: n
     seeds[sure] = cv2.GC_FGD
     seeds[background] = cv2.GC_BGD
     bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+    # GrabCut seeds its colour models with k-means on OpenCV's global RNG: fix it, so the same photo
+    # always gives the same mask (and the same transfer).
+    cv2.setRNGSeed(0)
     try:
         cv2.grabCut(
             cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), seeds, None, bgd, fgd, GRABCUT_ITERS, cv2.GC_INIT_WITH_MASK
