@@ -30,8 +30,8 @@ $(VENV)/.installed-train: $(VENV)/.installed requirements-train.lock
 
 setup-train: $(VENV)/.installed-train  ## add the training group (torch CPU wheel, onnx)
 
-demo: setup  ## run the main job on the bundled sample
-	$(VENV)/bin/tmt demo --out out/demo
+demo: setup  ## the main job on the bundled sample, through the service (redis, worker, API on loopback)
+	$(VENV)/bin/tmt demo --service --out out/demo
 
 test: setup-train  ## run the test suite (the training smoke tests need torch)
 	$(PY) -m pytest -q
