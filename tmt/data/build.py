@@ -16,19 +16,15 @@ Layout of a build directory::
 
 from __future__ import annotations
 
-import json
-import os
 import sys
-import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from tmt.data.assign import assign_materials
-from tmt.errors import InputError
+from tmt.data.resumable import open_build, run_items, write_json, write_png, write_split
 from tmt.labels import vocabulary
 from tmt.render.backgrounds import composite, sample_background
 from tmt.render.camera import sample_camera
@@ -55,22 +51,6 @@ class BuildConfig:
 
     def is_test(self, index: int) -> bool:
         return index % self.test_every == self.test_every - 1
-
-
-def _write_png(path: Path, image: np.ndarray) -> None:
-    """Write atomically, so an interrupted build never leaves a half-written file."""
-    tmp = path.with_name(path.name + ".tmp.png")
-    if image.ndim == 3:
-        image = cv2.cvtColor(image, cv2.COLOR_RGBA2BGRA if image.shape[2] == 4 else cv2.COLOR_RGB2BGR)
-    if not cv2.imwrite(str(tmp), image):
-        raise OSError(f"could not write {path}")
-    os.replace(tmp, path)
-
-
-def _write_json(path: Path, data: object) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=True))
-    os.replace(tmp, path)
 
 
 def unpremultiply(rgba: np.ndarray) -> np.ndarray:
@@ -104,7 +84,7 @@ def build_shape(config: BuildConfig, index: int, out: Path, renderer: ShapeRende
         }
         for p, m in zip(shape.parts, materials)
     }
-    _write_json(shape_dir / "assignment.json", assignment)
+    write_json(shape_dir / "assignment.json", assignment)
 
     renderer.set_shape(
         [RenderPart(p.name, vocab.id_of(p.label), p.mesh, m) for p, m in zip(shape.parts, materials)]
@@ -121,12 +101,12 @@ def build_shape(config: BuildConfig, index: int, out: Path, renderer: ShapeRende
             background_kind, background = sample_background(rng, config.size)
             color = composite(rendered.color, background)
         stem = f"{view:02d}"
-        _write_png(shape_dir / f"{stem}_color.png", color)
-        _write_png(shape_dir / f"{stem}_label.png", rendered.labels)
+        write_png(shape_dir / f"{stem}_color.png", color)
+        write_png(shape_dir / f"{stem}_label.png", rendered.labels)
         depth_mm = np.clip(np.round(rendered.depth * 1000.0), 0, 65535).astype(np.uint16)
-        _write_png(shape_dir / f"{stem}_depth.png", depth_mm)
-        _write_png(shape_dir / f"{stem}_mask.png", (rendered.mask * 255).astype(np.uint8))
-        _write_json(
+        write_png(shape_dir / f"{stem}_depth.png", depth_mm)
+        write_png(shape_dir / f"{stem}_mask.png", (rendered.mask * 255).astype(np.uint8))
+        write_json(
             shape_dir / f"{stem}_camera.json",
             {"camera": camera.to_json(), "light_rig": rig.to_json(), "background": background_kind},
         )
@@ -139,7 +119,7 @@ def build_shape(config: BuildConfig, index: int, out: Path, renderer: ShapeRende
         "faces": shape.face_count(),
         "views": config.views,
     }
-    _write_json(shape_dir / "done.json", record)
+    write_json(shape_dir / "done.json", record)
     return record
 
 
@@ -157,39 +137,17 @@ def build_dataset(
     from tmt.materials import load_library
 
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    manifest_path = out / "manifest.json"
-    manifest = {"config": asdict(config), "format": 1}
-    if manifest_path.exists():
-        existing = json.loads(manifest_path.read_text())
-        if existing != manifest:
-            raise InputError(
-                str(manifest_path), "data_build_mismatch",
-                f"the directory holds a build with other settings ({existing.get('config')}); use another --out",
-            )
-    else:
-        _write_json(manifest_path, manifest)
-
+    open_build(out, {"config": asdict(config), "format": 1})
     library = library or load_library()
-    records, built, started = [], 0, time.perf_counter()
     with ShapeRenderer(config.size, library) as renderer:
-        for index in range(config.shapes):
-            done_path = out / config.shape_id(index) / "done.json"
-            skipped = done_path.exists()
-            if skipped:
-                record = json.loads(done_path.read_text())
-            else:
-                record = build_shape(config, index, out, renderer, library)
-                built += 1
-            records.append(record)
-            if progress:
-                progress(index + 1, config.shapes, record, skipped)
-    elapsed = time.perf_counter() - started
-    split = {
-        "train": [r["shape_id"] for r in records if r["split"] == "train"],
-        "test": [r["shape_id"] for r in records if r["split"] == "test"],
-    }
-    _write_json(out / "split.json", split)
+        records, built, elapsed = run_items(
+            config.shapes,
+            lambda index: out / config.shape_id(index) / "done.json",
+            Path.exists,
+            lambda index: build_shape(config, index, out, renderer, library),
+            progress,
+        )
+    split = write_split(out, records, "shape_id")
     return {
         "out": str(out),
         "shapes": len(records),

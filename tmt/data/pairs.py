@@ -28,9 +28,7 @@ shape is ever seen in training.
 
 from __future__ import annotations
 
-import json
 import sys
-import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -38,7 +36,8 @@ from pathlib import Path
 import numpy as np
 
 from tmt.data.assign import assign_materials, material_group
-from tmt.data.build import CUTOUT_SHARE, _write_json, _write_png
+from tmt.data.build import CUTOUT_SHARE
+from tmt.data.resumable import open_build, run_items, write_json, write_png, write_split
 from tmt.errors import InputError
 from tmt.labels import vocabulary
 from tmt.render.backgrounds import composite, sample_background
@@ -179,7 +178,7 @@ def build_pair(config: PairsConfig, index: int, out: Path, renderer: ShapeRender
         ("O_mask", o_mask),
         ("O_c", o_c),
     ):
-        _write_png(pair_dir / f"{name}.png", image)
+        write_png(pair_dir / f"{name}.png", image)
 
     def part_map(shape, materials, sources=None) -> dict:
         parts = {}
@@ -215,7 +214,7 @@ def build_pair(config: PairsConfig, index: int, out: Path, renderer: ShapeRender
             "O_s": sorted(int(v) for v in np.unique(o_s) if v),
         },
     }
-    _write_json(pair_dir / DONE_FILE, record)
+    write_json(pair_dir / DONE_FILE, record)
     return record
 
 
@@ -235,40 +234,17 @@ def build_pairs(
     if config.category not in ("chair", "table", "bed"):
         raise InputError("category", "unknown_category", f"unknown category {config.category!r}")
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    manifest_path = out / "manifest.json"
-    manifest = {"config": asdict(config), "format": 1, "kind": "translation_pairs"}
-    if manifest_path.exists():
-        existing = json.loads(manifest_path.read_text())
-        if existing != manifest:
-            raise InputError(
-                str(manifest_path),
-                "data_build_mismatch",
-                f"the directory holds pairs with other settings ({existing.get('config')}); use another --out",
-            )
-    else:
-        _write_json(manifest_path, manifest)
-
+    open_build(out, {"config": asdict(config), "format": 1, "kind": "translation_pairs"}, "pairs")
     library = library or load_library()
-    records, built, started = [], 0, time.perf_counter()
     with ShapeRenderer(config.size * config.render_scale, library) as renderer:
-        for index in range(config.pairs):
-            done_path = out / config.pair_id(index) / DONE_FILE
-            skipped = done_path.exists() and all((done_path.parent / f).exists() for f in IMAGE_FILES)
-            if skipped:
-                record = json.loads(done_path.read_text())
-            else:
-                record = build_pair(config, index, out, renderer, library)
-                built += 1
-            records.append(record)
-            if progress:
-                progress(index + 1, config.pairs, record, skipped)
-    elapsed = time.perf_counter() - started
-    split = {
-        "train": [r["pair_id"] for r in records if r["split"] == "train"],
-        "test": [r["pair_id"] for r in records if r["split"] == "test"],
-    }
-    _write_json(out / "split.json", split)
+        records, built, elapsed = run_items(
+            config.pairs,
+            lambda index: out / config.pair_id(index) / DONE_FILE,
+            lambda done: done.exists() and all((done.parent / f).exists() for f in IMAGE_FILES),
+            lambda index: build_pair(config, index, out, renderer, library),
+            progress,
+        )
+    split = write_split(out, records, "pair_id")
     matched_share = [len(r["matched_label_ids"]) / max(len(r["target_label_ids"]), 1) for r in records]
     return {
         "out": str(out),
