@@ -15,9 +15,10 @@ import time
 from pathlib import Path
 
 import redis
-from celery.exceptions import SoftTimeLimitExceeded
+from celery.exceptions import SoftTimeLimitExceeded, TimeLimitExceeded
+from celery.signals import task_failure
 
-from api.jobs import OPEN, TERMINAL, Job, JobStore
+from api.jobs import OPEN, TERMINAL, Job, JobStore, connect
 from api.queue import TRANSFER_TASK, WEBHOOK_TASK
 from api.storage import get_storage
 from tmt.errors import InputError
@@ -143,6 +144,22 @@ def transfer(self, job_id: str) -> str:
         return "canceled"
     _notify(job.id)
     return "succeeded"
+
+
+@task_failure.connect
+def record_hard_timeout(sender=None, task_id=None, exception=None, args=None, **_kwargs) -> None:
+    """A job stopped at the hard time limit (stuck past the soft one, e.g. inside native code).
+
+    Its pool process is gone, so the task cannot record anything; Celery reports the timeout here,
+    in the worker's main process. Without this the job would stay "running" for ever.
+    """
+    if not isinstance(exception, TimeLimitExceeded) or getattr(sender, "name", None) != TRANSFER_TASK or not args:
+        return
+    store = JobStore(state.redis or connect(settings.redis_url), settings.job_ttl_s)
+    job = store.get(str(args[0]))
+    message = f"the job was stopped at the hard time limit of {settings.task_time_limit_s} s"
+    if job is not None and store.fail(job, "job_timeout", message) and job.options.get("callback_url"):
+        celery_app.send_task(WEBHOOK_TASK, args=[job.id])
 
 
 def _notify(job_id: str) -> None:
