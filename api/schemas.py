@@ -64,8 +64,9 @@ class TransferPublic(BaseModel):
     links: TransferLinks
 
     @classmethod
-    def from_job(cls, job: Job) -> TransferPublic:
-        base = f"/transfer/{job.id}"
+    def from_job(cls, job: Job, base_url: str = "") -> TransferPublic:
+        """``base_url`` makes the links absolute (webhook payloads leave the API's own origin)."""
+        base = f"{base_url.rstrip('/')}/transfer/{job.id}"
         links = TransferLinks(self=base, events=f"{base}/events")
         if job.status == "succeeded":
             links.result = f"{base}/result.glb"

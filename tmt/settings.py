@@ -59,6 +59,8 @@ class Settings(BaseSettings):
     stage_delay_s: float = 0.0
 
     # Webhooks.
+    # The API's address as clients reach it: webhook payloads carry absolute links with it ("" = relative).
+    public_url: str = ""
     webhook_secret: str = PLACEHOLDER_SECRET
     webhook_allow_private: bool = False  # loopback / private / link-local callback URLs
     webhook_timeout_s: float = 10.0

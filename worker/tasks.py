@@ -185,7 +185,7 @@ def webhook(self, job_id: str) -> str:
     except CallbackURLError as err:
         log.warning("webhook for job %s not sent: %s", job_id, err)
         return "refused"
-    payload = TransferPublic.from_job(job).model_dump(mode="json")
+    payload = TransferPublic.from_job(job, settings.public_url).model_dump(mode="json")
     backoff = settings.webhook_backoff_s * 2**self.request.retries
     try:
         status = deliver(url, payload, settings.webhook_secret, settings.webhook_timeout_s)

@@ -119,6 +119,7 @@ class Stack:
             "TMT_MAX_SHAPE_FACES": "15000",
             "TMT_MAX_OPEN_JOBS": "3",
             "TMT_WEBHOOK_SECRET": SECRET,
+            "TMT_PUBLIC_URL": self.url,
             "TMT_WEBHOOK_ALLOW_PRIVATE": "true",
             "TMT_WEBHOOK_BACKOFF_S": "0.2",
             # Jobs take ~1-3 s here; a short visibility timeout lets a killed worker's job come back quickly.

@@ -59,6 +59,7 @@ def test_webhook_signed_and_retried(stack):
             assert verify(SECRET, headers["X-TMT-Timestamp"], body, headers["X-TMT-Signature"])
             payload = json.loads(body)
             assert payload["id"] == job["id"] and payload["status"] == "succeeded"
+            assert payload["links"]["result"] == f"{stack.url}/transfer/{job['id']}/result.glb"  # absolute
         assert not verify(
             "wrong", received[0][0]["X-TMT-Timestamp"], received[0][1], received[0][0]["X-TMT-Signature"]
         )
