@@ -41,6 +41,32 @@ def _train_material(args: argparse.Namespace) -> int:
     return 0
 
 
+def _finetune_material(args: argparse.Namespace) -> int:
+    from training.material.finetune import finetune
+
+    def show(record: dict) -> None:
+        print(
+            " ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in record.items()),
+            file=sys.stderr,
+            flush=True,
+        )
+
+    summary = finetune(
+        args.data,
+        args.out,
+        init=args.init,
+        models_dir=args.models,
+        steps=args.steps,
+        batch_size=args.batch_size,
+        seed=args.seed,
+        use_consistency=not args.no_consistency,
+        threads=args.threads,
+        log=show,
+    )
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
 def _export_material(args: argparse.Namespace) -> int:
     from training.material.export import export
 
@@ -77,6 +103,23 @@ def add_train_parser(train_subparsers: argparse._SubParsersAction) -> None:
     )
     material.add_argument("--preset", choices=("smoke", "cpu", "gpu"), default="cpu")
     material.set_defaults(func=_train_material)
+
+    ft = train_subparsers.add_parser(
+        "material-finetune",
+        help="fine-tune the exemplar and projection material predictors on translated pairs (paper 4.3)",
+    )
+    ft.add_argument("--data", required=True, nargs="+", help="`tmt data pairs` directories (one per category)")
+    ft.add_argument(
+        "--out", required=True, help="run directory: exemplar/model.pt, projection/model.pt, cache/, train.log"
+    )
+    ft.add_argument("--init", default="runs/material/model.pt", help="the pre-trained material checkpoint")
+    ft.add_argument("--models", default="models", help="directory with translation_<category>.onnx")
+    ft.add_argument("--steps", type=_positive, default=None)
+    ft.add_argument("--batch-size", type=_positive, default=None, help="pairs per step")
+    ft.add_argument("--seed", type=int, default=0)
+    ft.add_argument("--no-consistency", action="store_true", help="leave out L_c (Table 2 ablation)")
+    ft.add_argument("--threads", type=_positive, default=1, help="torch threads")
+    ft.set_defaults(func=_finetune_material)
 
 
 def add_export_parser(export_subparsers: argparse._SubParsersAction) -> None:
