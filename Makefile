@@ -68,5 +68,10 @@ models-translation-%: setup-train data/pairs-%/split.json  ## retrain and export
 	$(TMT) train translation --category $* --data data/pairs-$* --out runs/translation-$* --preset cpu --threads 1
 	$(TMT) export translation --checkpoint runs/translation-$*/model.pt --out models/translation_$*.onnx
 
-models: models-pose models-material models-translation-chair models-translation-table models-translation-bed  ## retrain every model
+models-material-finetune: models-material data/pairs-chair/split.json data/pairs-table/split.json data/pairs-bed/split.json  ## fine-tune the two material predictors on translated pairs
+	$(TMT) train material-finetune --data data/pairs-chair data/pairs-table data/pairs-bed --out runs/material-finetune --steps 600 --threads 1
+	$(TMT) export material --checkpoint runs/material-finetune/exemplar/model.pt --out models/material_exemplar.onnx
+	$(TMT) export material --checkpoint runs/material-finetune/projection/model.pt --out models/material_projection.onnx
+
+models: models-pose models-material models-translation-chair models-translation-table models-translation-bed models-material-finetune  ## retrain every model
 	$(PY) -m training.cards models

@@ -44,6 +44,13 @@ STAGES = (
     ("previews", 1.0),
 )
 FRAME = 256  # working resolution of the framed photo and projection
+# The material predictor for each pair, chosen by held-out measurement (issue 3 note): fine-tuning on
+# translated pairs helped the exemplar pair (Cat-acc 51.6 -> 61.0 %, Mat-dis 18.9 -> 17.4) but not, in
+# 600 steps, the projection pair (Cat-acc 61.4 -> 60.3 %, Mat-dis 21.6 either way), which keeps the
+# Setting 3 network.
+EXEMPLAR_PREDICTOR = "material_exemplar"
+PROJECTION_PREDICTOR = "material"
+MODEL_NAMES = ("pose", EXEMPLAR_PREDICTOR, PROJECTION_PREDICTOR, *(f"translation_{c}" for c in CATEGORIES))
 
 
 @dataclass
@@ -73,7 +80,8 @@ class TransferPipeline:
 
     Parameters
     ----------
-    models_dir : where ``pose``, ``material`` and ``translation_<category>`` ONNX files live.
+    models_dir : where the ONNX files live: ``pose``, ``translation_<category>``, and the material
+        predictors named by ``EXEMPLAR_PREDICTOR`` and ``PROJECTION_PREDICTOR``.
     """
 
     def __init__(self, models_dir: str | Path | None = None, library=None) -> None:
@@ -87,7 +95,7 @@ class TransferPipeline:
     def load_models(self) -> None:
         """Load every model now (a worker does this at start-up; the CLI waits until the inputs are read,
         so bad input is refused at once). ModelError names a missing or corrupt file."""
-        for name in ("pose", "material", *(f"translation_{c}" for c in CATEGORIES)):
+        for name in MODEL_NAMES:
             if name not in self._models:
                 self._models[name] = load_model(name, self.models_dir)
 
@@ -96,10 +104,9 @@ class TransferPipeline:
         self.load_models()
         return self._models["pose"]
 
-    @property
-    def material(self) -> OnnxModel:
+    def model(self, name: str) -> OnnxModel:
         self.load_models()
-        return self._models["material"]
+        return self._models[name]
 
     @property
     def translation(self) -> dict[str, OnnxModel]:
@@ -108,8 +115,8 @@ class TransferPipeline:
 
     @property
     def model_hashes(self) -> dict[str, str]:
-        models = [self.pose, self.material, *self.translation.values()]
-        return {m.name: m.sha256 for m in models}
+        self.load_models()
+        return {name: self._models[name].sha256 for name in MODEL_NAMES}
 
     def renderer(self, size: int) -> ShapeRenderer:
         if size not in self._renderers:
@@ -222,8 +229,8 @@ class TransferPipeline:
         visible = [i for i in range(len(shape.parts)) if (proj_parts == i).sum() >= 12]
         proj_masks = [proj_parts == i for i in visible]
 
-        exemplar_probs = predict_regions(self.material, photo_rgb, photo_mask, [r.mask for r in regions])
-        projection_probs = predict_regions(self.material, translation.color, proj_parts >= 0, proj_masks)
+        exemplar_probs = predict_regions(self.model(EXEMPLAR_PREDICTOR), photo_rgb, photo_mask, [r.mask for r in regions])
+        projection_probs = predict_regions(self.model(PROJECTION_PREDICTOR), translation.color, proj_parts >= 0, proj_masks)
 
         vocab = vocabulary(shape.category)
         exemplar_regions: dict[str, list[RegionPrediction]] = {}

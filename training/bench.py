@@ -17,6 +17,8 @@ import numpy as np
 RUNS = {
     "pose": ("pose", "training.pose.train"),
     "material": ("material", "training.material.train"),
+    "material_exemplar": ("material-finetune/exemplar", "training.material.train"),
+    "material_projection": ("material-finetune/projection", "training.material.train"),
     "translation_chair": ("translation-chair", "training.translation.train"),
     "translation_table": ("translation-table", "training.translation.train"),
     "translation_bed": ("translation-bed", "training.translation.train"),

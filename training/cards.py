@@ -10,6 +10,8 @@ from pathlib import Path
 RETRAIN = {
     "pose": "make models-pose",
     "material": "make models-material",
+    "material_exemplar": "make models-material-finetune",
+    "material_projection": "make models-material-finetune",
     "translation_chair": "make models-translation-chair",
     "translation_table": "make models-translation-table",
     "translation_bed": "make models-translation-bed",
@@ -26,6 +28,13 @@ WHAT = {
         "(4 channels), an FC layer to a 128-D embedding, and heads for the 5 material categories and the 600 "
         "library materials; trained in the paper's Setting 3 (metric learning with the triplet and similarity "
         "losses over the perceptual distance matrix D, then L_cat + L_mat + L_dis)."
+    ),
+    "finetune": (
+        "One of the two material predictors fine-tuned on translated pairs (paper section 4.3), initialised from "
+        "`material`: `material_exemplar` predicts on (P_c, P̂_s) with the exemplar over-segmented (SLIC superpixels "
+        "intersected with P̂_s, the dominant true material as ground truth), `material_projection` on (Ô_c, O_s) "
+        "with ground truth from matching labels; the two are tied by the consistency loss L_c. The pipeline uses "
+        "`material_exemplar`; for the projection pair it keeps `material`, which this fine-tuning run did not beat."
     ),
     "translation": (
         "Image translation for one category (paper section 4.1, CoCosNet-style): domain adaptors for the one-hot "
@@ -50,6 +59,12 @@ SIMPLIFICATIONS = {
         "largest gap to the paper, and the first thing a GPU run (`--preset gpu`) would close.",
         "L_dis is computed on D divided by its mean off-diagonal distance, so alpha5 = 10 does not swamp the "
         "cross-entropies (raw D averages about 35 Lab units).",
+    ],
+    "finetune": [
+        "600 steps of batch 4 pairs over the chair, table and bed pairs (the translation networks' own training "
+        "pairs; a separate fine-tuning split would be cleaner); no augmentation; L_c weight 1 (the paper gives none).",
+        "Ground truth for the projection pair's unmatched labels is the material the pair's data recorded (same "
+        "group, else the target's own), where the paper takes the library material nearest the prediction.",
     ],
     "translation": [
         "128 px input with 32 x 32 features (a 1,024 x 1,024 correlation, about 10 ms for both warps in "
@@ -80,7 +95,7 @@ def _flatten(metrics: dict, prefix: str = "") -> list[tuple[str, object]]:
 
 
 def card(name: str, sidecar: dict) -> str:
-    kind = "translation" if name.startswith("translation") else name
+    kind = "translation" if name.startswith("translation") else ("finetune" if name.startswith("material_") else name)
     training = sidecar.get("training", {})
     seconds = training.get("train_seconds") or training.get("train_s") or training.get("wall_seconds")
     lines = [

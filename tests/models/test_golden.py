@@ -36,8 +36,9 @@ def test_pose_golden():
     np.testing.assert_allclose(decoded["azimuth_deg"], sidecar["golden"]["expected_azimuth_deg"], atol=0.05)
 
 
-def test_material_golden():
-    model, sidecar, x, expected = _golden("material")
+@pytest.mark.parametrize("name", ["material", "material_exemplar", "material_projection"])
+def test_material_golden(name):
+    model, sidecar, x, expected = _golden(name)
     out = model.run(image=x)
     for name, value in expected.items():
         np.testing.assert_allclose(out[name], value, atol=1e-4, rtol=1e-4)
@@ -59,7 +60,7 @@ def test_translation_golden(name):
     assert (labels == expected["translated_labels"]).mean() > 0.995  # ties may flip a stray pixel
 
 
-@pytest.mark.parametrize("name", ["pose", "material", *TRANSLATIONS])
+@pytest.mark.parametrize("name", ["pose", "material", "material_exemplar", "material_projection", *TRANSLATIONS])
 def test_sidecar_says_what_inference_needs(name):
     sidecar = json.loads((MODELS_DIR / f"{name}.json").read_text())
     assert sidecar["input_size"] > 0

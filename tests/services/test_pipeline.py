@@ -25,9 +25,10 @@ from tmt.render.renderer import RenderPart, ShapeRenderer
 from tmt.shapes import generate_shape, write_glb
 
 SAMPLES = REPO / "samples"
-# Measured with the committed models: 25 of 52 shared parts (0.48); the floor leaves a margin for
-# rendering differences between machines. The 5-way chance level is 0.2.
-SHARED_CATEGORY_FLOOR = 0.4
+# Measured with the committed models: 33 of 52 shared parts (0.63; 25 of 52 before the exemplar predictor
+# was fine-tuned on translated pairs). The floor leaves a margin for rendering differences between machines;
+# 5-way chance is 0.2 and always guessing the commonest category gives 0.46.
+SHARED_CATEGORY_FLOOR = 0.55
 REPORT_PART_KEYS = {"name", "label", "material_id", "material_name", "category", "confidence", "source", "alternatives"}
 
 
@@ -88,7 +89,9 @@ def test_sample_transfer_is_valid_and_complete(pipeline, tmp_path, library):
         assert part["alternatives"] and all(a["material_id"] != part["material_id"] for a in part["alternatives"])
     assert set(r["timings_ms"]) >= {"load", "segment", "pose", "projection", "translation", "predict", "export"}
     models_dir = pipeline.pose.path.parent
-    assert set(r["models"]) == {"pose", "material", "translation_chair", "translation_table", "translation_bed"}
+    assert set(r["models"]) == {
+        "pose", "material_exemplar", "material", "translation_chair", "translation_table", "translation_bed"
+    }
     for name, digest in r["models"].items():
         assert hashlib.sha256((models_dir / f"{name}.onnx").read_bytes()).hexdigest() == digest
     for name in ("comparison", "turntable", "semantic_projection", "translated_segmentation", "translated_color", "oversegmentation"):
