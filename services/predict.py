@@ -24,7 +24,8 @@ def predict_regions(model: OnnxModel, rgb: np.ndarray, object_mask: np.ndarray, 
     Returns (R, n_materials) float32 probabilities: the material head's softmax times the category
     head's probability of each material's category, renormalised. The category head is the more
     reliable of the two (held-out: category accuracy 53 % from the material head's argmax, 65 % with the
-    product; material accuracy 2.3 % -> 3.3 %; measured with the committed model on the test split).
+    product; material accuracy 2.3 % -> 3.3 %; measured with the committed model on the test split by
+    ``python -m training.material.compare_rules data/chair data/table data/bed``).
     """
     if not region_masks:
         return np.zeros((0, len(model.sidecar["materials"]["ids"])), np.float32)
