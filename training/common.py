@@ -194,3 +194,14 @@ def latency(
         "torch_s": float(np.median(times_t)),
         "onnxruntime_s": float(np.median(times_o)),
     }
+
+
+def sidecar_path(onnx_path: str | Path) -> Path:
+    """``models/x.onnx`` -> ``models/x.json``: what inference needs beside the model."""
+    return Path(onnx_path).with_suffix(".json")
+
+
+def golden_paths(onnx_path: str | Path, input_suffix: str = ".npy") -> tuple[Path, Path]:
+    """The golden input (``.npy`` for one input, ``.npz`` for several) and output (``.npz``) files."""
+    p = Path(onnx_path)
+    return p.with_name(p.stem + ".golden_input" + input_suffix), p.with_name(p.stem + ".golden_output.npz")

@@ -19,7 +19,16 @@ import numpy as np
 import torch
 from torch import nn
 
-from training.common import OPSET, check_onnx, export_onnx, latency, parity, write_json
+from training.common import (
+    OPSET,
+    check_onnx,
+    export_onnx,
+    golden_paths,
+    latency,
+    parity,
+    sidecar_path,
+    write_json,
+)
 from training.material.dataset import CROP_FILL, CUTOUT_FILL, NORM_MEAN, NORM_STD, MaterialDataset
 from training.material.train import TrainConfig, load_model
 
@@ -28,15 +37,6 @@ OUTPUT_NAMES = ("category_logits", "material_logits", "embedding")
 PARITY_ATOL = 1e-4
 PARITY_RTOL = 1e-4
 SIDECAR_FORMAT = 1
-
-
-def sidecar_path(onnx_path: str | Path) -> Path:
-    return Path(onnx_path).with_suffix(".json")
-
-
-def golden_paths(onnx_path: str | Path) -> tuple[Path, Path]:
-    p = Path(onnx_path)
-    return p.with_name(p.stem + ".golden_input.npy"), p.with_name(p.stem + ".golden_output.npz")
 
 
 class _Exported(nn.Module):

@@ -21,7 +21,16 @@ import numpy as np
 import torch
 
 from tmt.vision.crop import MARGIN
-from training.common import OPSET, check_onnx, export_onnx, latency, parity, write_json
+from training.common import (
+    OPSET,
+    check_onnx,
+    export_onnx,
+    golden_paths,
+    latency,
+    parity,
+    sidecar_path,
+    write_json,
+)
 from training.pose.dataset import CROP_FILL, CUTOUT_FILL, NORM_MEAN, NORM_STD, PoseDataset, build_dirs
 from training.pose.model import OUTPUT_NAMES, PoseNet, decode
 from training.pose.train import TrainConfig, load_model
@@ -30,15 +39,6 @@ INPUT_NAME = "image"
 PARITY_ATOL = 1e-4
 PARITY_RTOL = 1e-4
 SIDECAR_FORMAT = 1
-
-
-def sidecar_path(onnx_path: str | Path) -> Path:
-    return Path(onnx_path).with_suffix(".json")
-
-
-def golden_paths(onnx_path: str | Path) -> tuple[Path, Path]:
-    p = Path(onnx_path)
-    return p.with_name(p.stem + ".golden_input.npy"), p.with_name(p.stem + ".golden_output.npz")
 
 
 def held_out_inputs(size: int, data_dirs, count: int, seed: int) -> tuple[np.ndarray, str]:

@@ -28,7 +28,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from training.common import OPSET, check_onnx, onnx_session, write_json
+from training.common import OPSET, check_onnx, onnx_session, sidecar_path, write_json
+from training.common import golden_paths as _golden_paths
 from training.translation.dataset import NORM_MEAN, NORM_STD, PairsDataset, onehot
 from training.translation.model import Correspondence, TranslationNet, warp
 from training.translation.train import TrainConfig, load_model
@@ -42,15 +43,6 @@ OUTPUT_NAMES = ("translated_color", "translated_segmentation", "warped_color")
 PARITY_ATOL = 1e-3
 PARITY_RTOL = 1e-3
 SIDECAR_FORMAT = 1
-
-
-def sidecar_path(onnx_path: str | Path) -> Path:
-    return Path(onnx_path).with_suffix(".json")
-
-
-def golden_paths(onnx_path: str | Path) -> tuple[Path, Path]:
-    p = Path(onnx_path)
-    return p.with_name(p.stem + ".golden_input.npz"), p.with_name(p.stem + ".golden_output.npz")
 
 
 def _onnx_export(module: nn.Module, examples: tuple[torch.Tensor, ...], path: Path, inputs, outputs) -> None:
@@ -198,6 +190,10 @@ def held_out_feeds(
     labels = rng.integers(0, m.n_classes, (count, m.input_size, m.input_size)).astype(np.uint8)
     exemplar = rng.uniform(-1, 1, (count, 3, m.input_size, m.input_size)).astype(np.float32)
     return {"projection_onehot": onehot(labels, m.n_classes).numpy(), "exemplar": exemplar}, labels, "random"
+
+
+def golden_paths(onnx_path: str | Path) -> tuple[Path, Path]:
+    return _golden_paths(onnx_path, ".npz")  # two inputs
 
 
 def export(
