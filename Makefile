@@ -39,9 +39,12 @@ test: setup-train  ## run the test suite (the training smoke tests need torch)
 lint:  ## ruff on the package and tests
 	$(VENV)/bin/ruff check tmt training services api worker export tests
 
-bench: setup  ## world benchmarks: shapes/s, renders/s (JSON under out/bench/)
+bench: setup-train  ## every benchmark: shapes/s, renders/s, UV, per-model latency, transfer (JSON under out/bench/)
 	$(VENV)/bin/tmt bench shapes
 	$(VENV)/bin/tmt bench render
+	$(VENV)/bin/tmt bench uv
+	$(VENV)/bin/tmt bench models
+	$(VENV)/bin/tmt bench transfer
 
 clean:  ## remove build outputs and caches (not the venv)
 	rm -rf out .cache .pytest_cache
