@@ -205,3 +205,19 @@ def golden_paths(onnx_path: str | Path, input_suffix: str = ".npy") -> tuple[Pat
     """The golden input (``.npy`` for one input, ``.npz`` for several) and output (``.npz``) files."""
     p = Path(onnx_path)
     return p.with_name(p.stem + ".golden_input" + input_suffix), p.with_name(p.stem + ".golden_output.npz")
+
+
+def start_run(out_dir: Path, threads: int | None, seed: int, log=None):
+    """Make the run directory, fix threads and seeds, open ``train.log``; returns ``emit(record)``,
+    which writes a record to the log file and passes it to ``log`` (a printer) when given."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    set_threads(threads)
+    seed_everything(seed)
+    run_log = RunLog(out_dir / "train.log")
+
+    def emit(record: dict) -> None:
+        run_log.write(record)
+        if log:
+            log(record)
+
+    return emit

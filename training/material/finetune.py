@@ -53,7 +53,12 @@ import cv2
 import numpy as np
 import torch
 
-from training.common import RunLog, load_checkpoint, save_checkpoint, seed_everything, set_threads, write_json
+from training.common import (
+    load_checkpoint,
+    save_checkpoint,
+    start_run,
+    write_json,
+)
 from training.material.dataset import CROP_FILL, NORM_MEAN, NORM_STD
 from training.material.losses import LossWeights, class_loss, consistency_loss, normalised_distances
 from training.material.train import CHECKPOINT_FORMAT, TrainConfig, load_model, material_vocabulary
@@ -412,15 +417,7 @@ def finetune(
     config = replace(config, **overrides)
     data_dirs = [Path(d) for d in (data_dirs if isinstance(data_dirs, (list, tuple)) else [data_dirs])]
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    set_threads(config.threads)
-    seed_everything(config.seed)
-    run_log = RunLog(out_dir / "train.log")
-
-    def emit(record: dict) -> None:
-        run_log.write(record)
-        if log:
-            log(record)
+    emit = start_run(out_dir, config.threads, config.seed, log)
 
     if library is None:
         from tmt.materials import load_library

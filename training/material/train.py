@@ -38,7 +38,12 @@ import numpy as np
 import torch
 
 from tmt.vision.crop import MARGIN
-from training.common import RunLog, load_checkpoint, save_checkpoint, seed_everything, set_threads, write_json
+from training.common import (
+    load_checkpoint,
+    save_checkpoint,
+    start_run,
+    write_json,
+)
 from training.material.dataset import NORM_MEAN, NORM_STD, MaterialDataset
 from training.material.losses import (
     LossWeights,
@@ -280,15 +285,7 @@ def train(
     config = replace(config, **overrides)
     data_dirs = [Path(d) for d in (data_dir if isinstance(data_dir, (list, tuple)) else [data_dir])]
     data_dir, out_dir = data_dirs[0], Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    set_threads(config.threads)
-    seed_everything(config.seed)
-    run_log = RunLog(out_dir / "train.log")
-
-    def emit(record: dict) -> None:
-        run_log.write(record)
-        if log:
-            log(record)
+    emit = start_run(out_dir, config.threads, config.seed, log)
 
     if library is None:
         from tmt.materials import load_library

@@ -27,7 +27,12 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
-from training.common import RunLog, load_checkpoint, save_checkpoint, seed_everything, set_threads, write_json
+from training.common import (
+    load_checkpoint,
+    save_checkpoint,
+    start_run,
+    write_json,
+)
 from training.pose.dataset import PoseDataset, build_dirs
 from training.pose.model import DECODE_MODES, PoseNet, PoseNetConfig, count_parameters, decode, pose_metrics
 
@@ -250,16 +255,8 @@ def train(
     wall_start = time.perf_counter()
     dirs = build_dirs(data_dirs)
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    set_threads(config.threads)
-    seed_everything(config.seed)
+    emit = start_run(out_dir, config.threads, config.seed, log)
     device = _device(config.device)
-    run_log = RunLog(out_dir / "train.log")
-
-    def emit(record: dict) -> None:
-        run_log.write(record)
-        if log:
-            log(record)
 
     ckpt_path = out_dir / "checkpoints" / "last.pt"
     ckpt = load_checkpoint(ckpt_path) if ckpt_path.exists() else None

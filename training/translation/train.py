@@ -29,7 +29,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from training.common import RunLog, load_checkpoint, save_checkpoint, seed_everything, set_threads, write_json
+from training.common import (
+    load_checkpoint,
+    save_checkpoint,
+    start_run,
+    write_json,
+)
 from training.translation.dataset import PairsDataset, to_uint8
 from training.translation.losses import FeatureNet, LossWeights, translation_losses
 from training.translation.model import TranslationNet, TranslationNetConfig
@@ -226,15 +231,7 @@ def train(
     }
     config = replace(config, **overrides)
     data_dir, out_dir = Path(data_dir), Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    set_threads(config.threads)
-    seed_everything(config.seed)
-    run_log = RunLog(out_dir / "train.log")
-
-    def emit(record: dict) -> None:
-        run_log.write(record)
-        if log:
-            log(record)
+    emit = start_run(out_dir, config.threads, config.seed, log)
 
     size = config.model.input_size
     train_ds = PairsDataset(data_dir, "train", size=size)
