@@ -221,3 +221,10 @@ def start_run(out_dir: Path, threads: int | None, seed: int, log=None):
             log(record)
 
     return emit
+
+
+def from_preset(cls, presets: dict[str, dict], name: str, overrides: dict):
+    """``cls`` built from the named preset's fields with ``overrides`` on top (configs' ``preset``)."""
+    if name not in presets:
+        raise ValueError(f"unknown preset {name!r}; choose from {sorted(presets)}")
+    return cls(**{**presets[name], **overrides})

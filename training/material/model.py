@@ -16,6 +16,8 @@ from dataclasses import asdict, dataclass, fields
 import torch
 from torch import nn
 
+from training.common import from_preset
+
 
 @dataclass(frozen=True)
 class MaterialNetConfig:
@@ -54,9 +56,7 @@ class MaterialNetConfig:
             },
         }
         presets["paper"] = presets["gpu"]
-        if name not in presets:
-            raise ValueError(f"unknown preset {name!r}; choose from {sorted(presets)}")
-        return cls(**{**presets[name], **overrides})
+        return from_preset(cls, presets, name, overrides)
 
     def to_dict(self) -> dict:
         d = asdict(self)

@@ -39,6 +39,7 @@ import torch
 
 from tmt.vision.crop import MARGIN
 from training.common import (
+    from_preset,
     load_checkpoint,
     save_checkpoint,
     start_run,
@@ -134,9 +135,7 @@ class TrainConfig:
                 "min_part_pixels": 64,
             },
         }
-        if name not in presets:
-            raise ValueError(f"unknown preset {name!r}; choose from {sorted(presets)}")
-        return cls(**{**presets[name], **overrides})
+        return from_preset(cls, presets, name, overrides)
 
     def to_dict(self) -> dict:
         d = asdict(self)

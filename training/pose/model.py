@@ -28,6 +28,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from training.common import from_preset
+
 # Angles and output decoding live in a torch-free module, so the service can decode onnxruntime outputs.
 from training.pose.angles import (  # noqa: F401  (re-exported)
     DECODE_MODES,
@@ -84,9 +86,7 @@ class PoseNetConfig:
                 "dropout": 0.1,
             },
         }
-        if name not in presets:
-            raise ValueError(f"unknown preset {name!r}; choose from {sorted(presets)}")
-        return cls(**{**presets[name], **overrides})
+        return from_preset(cls, presets, name, overrides)
 
     def to_dict(self) -> dict:
         d = asdict(self)

@@ -28,6 +28,7 @@ import torch
 from torch.nn import functional as F
 
 from training.common import (
+    from_preset,
     load_checkpoint,
     save_checkpoint,
     start_run,
@@ -100,9 +101,7 @@ class TrainConfig:
                 "prefetch": 6,
             },
         }
-        if name not in presets:
-            raise ValueError(f"unknown preset {name!r}; choose from {sorted(presets)}")
-        return cls(**{**presets[name], **overrides})
+        return from_preset(cls, presets, name, overrides)
 
     def to_dict(self) -> dict:
         d = asdict(self)

@@ -33,6 +33,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from training.common import from_preset
+
 FEATURE_STRIDE = 4  # the adaptors downsample twice
 
 
@@ -93,9 +95,7 @@ class TranslationNetConfig:
             },
         }
         presets["paper"] = presets["gpu"]
-        if name not in presets:
-            raise ValueError(f"unknown preset {name!r}; choose from {sorted(presets)}")
-        return cls(**{**presets[name], **overrides})
+        return from_preset(cls, presets, name, overrides)
 
     def to_dict(self) -> dict:
         d = asdict(self)

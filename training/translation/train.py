@@ -30,6 +30,7 @@ import numpy as np
 import torch
 
 from training.common import (
+    from_preset,
     load_checkpoint,
     save_checkpoint,
     start_run,
@@ -91,9 +92,7 @@ class TrainConfig:
                 "threads": None,
             },
         }
-        if name not in presets:
-            raise ValueError(f"unknown preset {name!r}; choose from {sorted(presets)}")
-        return cls(**{**presets[name], **overrides})
+        return from_preset(cls, presets, name, overrides)
 
     def to_dict(self) -> dict:
         d = asdict(self)
