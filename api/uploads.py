@@ -1,9 +1,14 @@
-"""Checks on an upload that are cheap enough to answer at once with a 4xx (the worker checks the rest:
-the photo's decoding, the GLB's structure and face count, with the pipeline's own error codes)."""
+"""Checks on an upload that are cheap enough to answer at once with a 4xx: the file name, the declared
+type, the size, the magic bytes, a photo's pixel count from its header, and a GLB's whole structure
+(chunks, JSON, external URIs, node graph, face count, accessor bounds: ``tmt.shapes.glb_io.check_glb``,
+no geometry decoded). The worker checks the rest with the pipeline's own error codes: decoding the
+photo's pixels (``photo_corrupt``, ``photo_no_object``), the GLB's vertex and index values
+(``shape_non_finite``, ``shape_corrupt``) and the category."""
 
 from __future__ import annotations
 
 import io
+import unicodedata
 import warnings
 
 from fastapi import UploadFile
@@ -13,6 +18,27 @@ from api.errors import ApiError
 PHOTO_TYPES = {"image/jpeg", "image/png", "image/webp"}
 SHAPE_TYPES = {"model/gltf-binary"}
 GENERIC_TYPES = {"", "application/octet-stream", "binary/octet-stream"}
+MAX_FILENAME_BYTES = 255  # what file systems allow for one name
+
+
+def check_filename(upload: UploadFile, field: str) -> str:
+    """The upload's file name, if it is a plain name: no directories, no control characters, not too long.
+
+    The name is only a label (files are stored under fixed names), but it is echoed in job JSON, error
+    messages and logs, and a client that sends ``../../x.glb`` or a newline is not a browser or curl.
+    Unicode names are fine.
+    """
+    name = upload.filename or ""
+    why = None
+    if any(unicodedata.category(c) in ("Cc", "Cf", "Zl", "Zp") for c in name):
+        why = "contains control characters"
+    elif "/" in name or "\\" in name or name in (".", ".."):
+        why = "is a path, not a file name"
+    elif len(name.encode("utf-8")) > MAX_FILENAME_BYTES:
+        why = f"is longer than {MAX_FILENAME_BYTES} bytes"
+    if why:
+        raise ApiError(422, "invalid_filename", f"{field}'s file name {name[:60]!r} {why}", field)
+    return name
 
 
 def read_limited(upload: UploadFile, field: str, max_bytes: int) -> bytes:
@@ -70,7 +96,7 @@ def check_photo(upload: UploadFile, max_bytes: int, max_pixels: int) -> bytes:
     return data
 
 
-def check_shape(upload: UploadFile, max_bytes: int) -> bytes:
+def check_shape(upload: UploadFile, max_bytes: int, max_faces: int) -> bytes:
     declared = (upload.content_type or "").split(";")[0].strip().lower()
     if declared not in SHAPE_TYPES | GENERIC_TYPES:
         raise ApiError(
@@ -79,4 +105,11 @@ def check_shape(upload: UploadFile, max_bytes: int) -> bytes:
     data = read_limited(upload, "shape", max_bytes)
     if data[:4] != b"glTF":
         raise ApiError(415, "shape_not_glb", "shape is not a binary glTF (.glb) file", "shape")
+    from tmt.errors import InputError
+    from tmt.shapes.glb_io import check_glb
+
+    try:
+        check_glb(data, "shape", max_faces=max_faces)
+    except InputError as err:
+        raise ApiError(422, err.code, f"shape: {err.message}", "shape") from None
     return data

@@ -18,7 +18,7 @@ from api.errors import ApiError, not_found
 from api.jobs import TERMINAL, IdempotencyConflict, Job, JobLimitError
 from api.queue import TRANSFER_TASK
 from api.schemas import ErrorBody, TransferCreate, TransferPublic, TransfersPublic
-from api.uploads import check_photo, check_shape
+from api.uploads import check_filename, check_photo, check_shape
 from api.webhook import CallbackURLError, check_callback_url
 
 log = logging.getLogger("tmt.api")
@@ -77,8 +77,10 @@ def submit_transfer(
     if length > 2 * settings.max_upload_bytes + 1_000_000:
         raise ApiError(413, "upload_too_large", "the request is larger than two uploads at the size limit")
     opts = _parse_options(options, settings)
+    check_filename(photo, "photo")
+    check_filename(shape, "shape")
     photo_bytes = check_photo(photo, settings.max_upload_bytes, settings.max_image_pixels)
-    shape_bytes = check_shape(shape, settings.max_upload_bytes)
+    shape_bytes = check_shape(shape, settings.max_upload_bytes, settings.max_shape_faces)
 
     options_dict = opts.model_dump(mode="json")
     fingerprint = hashlib.sha256(

@@ -17,7 +17,11 @@ from tmt.errors import InputError
 from tmt.render.backgrounds import KINDS, sample_background
 
 BAD = Path(__file__).resolve().parents[1] / "data" / "bad" / "photos"
-BAD_CASES = sorted(json.loads((BAD / "manifest.json").read_text()).items())
+BAD_CASES = sorted(
+    (Path(name).name, case["cli"]["code"])
+    for name, case in json.loads((BAD.parent / "manifest.json").read_text())["files"].items()
+    if case["role"] == "photo"
+)
 
 # Lower bounds on the mean IoU per background, a margin under what was measured: this test's
 # 12 views gave studio_white 0.996, studio_colour 0.99, room 0.954, clutter 0.88; 24 views

@@ -15,7 +15,13 @@ Reading accepts any GLB whose nodes carry meshes. Error codes (``InputError.code
 ``shape_too_many_faces`` more triangles than ``max_faces`` (counted from accessors before decoding)
 ``shape_non_finite``     NaN or infinite positions or node transforms
 ``shape_no_parts``       no node of the scene instantiates a mesh
+``shape_too_many_nodes`` more than ``MAX_NODES`` nodes (checked before the graph is walked)
+``shape_graph_too_deep`` a node more than ``MAX_DEPTH`` levels below its scene root
 ``shape_unknown_category`` no category given, and none found in labels, root extras or node names
+
+``check_glb`` runs every check that the header and the JSON answer (all of the above but NaN positions,
+out-of-range index values and the category) without decoding geometry, so the API can refuse a bad file
+at submission; ``read_glb`` runs the same checks first.
 """
 
 from __future__ import annotations
@@ -55,6 +61,10 @@ DEFAULT_MATERIAL = {
     },
 }
 _UNSUPPORTED_EXTENSIONS = ("KHR_draco_mesh_compression", "EXT_meshopt_compression")
+# Far above what a furniture model needs (PartNet shapes have tens of parts, CAD exports thousands of
+# nodes, DCC hierarchies a few tens of levels), low enough that walking the graph stays cheap.
+MAX_NODES = 10_000
+MAX_DEPTH = 128
 
 
 # ---------------------------------------------------------------------------------------------- writing
@@ -159,13 +169,23 @@ class _Doc:
         return buf, off, length, None if stride is None else int(stride)
 
     def _raw(
-        self, view_i: Any, offset: int, count: int, dtype: np.dtype, width: int, what: str
-    ) -> np.ndarray:
+        self,
+        view_i: Any,
+        offset: int,
+        count: int,
+        dtype: np.dtype,
+        width: int,
+        what: str,
+        decode: bool = True,
+    ) -> np.ndarray | None:
+        """The (count, width) array an accessor reads; with ``decode`` False only its bounds are checked."""
         buf, voff, vlen, stride = self._view(view_i)
         elem = dtype.itemsize * width
         stride = stride or elem
         if offset < 0 or stride < elem or (count and offset + stride * (count - 1) + elem > vlen):
             raise self.fail("shape_corrupt", f"{what} reads past the end of its buffer view")
+        if not decode:
+            return None
         if count == 0:
             return np.zeros((0, width), dtype)
         arr = np.ndarray(
@@ -177,18 +197,29 @@ class _Doc:
         )
         return arr.copy()
 
-    def accessor(self, index: Any) -> np.ndarray:
-        """Decode accessor ``index`` to a (count, width) array (float64 if normalized)."""
+    def accessor(self, index: Any, decode: bool = True) -> np.ndarray:
+        """Decode accessor ``index`` to a (count, width) array (float64 if normalized).
+
+        With ``decode`` False only its type and the bounds of what it reads are checked (nothing is
+        copied; returns an empty array).
+        """
         acc = self.item("accessors", index)
         ctype, atype, count = acc["componentType"], acc["type"], int(acc["count"])
         if ctype not in COMPONENT_DTYPES or atype not in TYPE_SIZES or count < 0:
             raise self.fail("shape_corrupt", f"accessors[{index}] has an invalid type")
         dtype, width = COMPONENT_DTYPES[ctype], TYPE_SIZES[atype]
+        arr = None
         if "bufferView" in acc:
             arr = self._raw(
-                acc["bufferView"], int(acc.get("byteOffset", 0)), count, dtype, width, f"accessors[{index}]"
+                acc["bufferView"],
+                int(acc.get("byteOffset", 0)),
+                count,
+                dtype,
+                width,
+                f"accessors[{index}]",
+                decode,
             )
-        else:
+        elif decode:
             arr = np.zeros((count, width), dtype)
         sparse = acc.get("sparse")
         if isinstance(sparse, dict):
@@ -196,25 +227,18 @@ class _Doc:
             ind, val = sparse["indices"], sparse["values"]
             if ind["componentType"] not in COMPONENT_DTYPES:
                 raise self.fail("shape_corrupt", f"accessors[{index}] has invalid sparse indices")
-            idx = self._raw(
-                ind["bufferView"],
-                int(ind.get("byteOffset", 0)),
-                n,
-                COMPONENT_DTYPES[ind["componentType"]],
-                1,
-                f"accessors[{index}].sparse",
-            )[:, 0]
-            vals = self._raw(
-                val["bufferView"],
-                int(val.get("byteOffset", 0)),
-                n,
-                dtype,
-                width,
-                f"accessors[{index}].sparse",
-            )
+            where = f"accessors[{index}].sparse"
+            idx_type = COMPONENT_DTYPES[ind["componentType"]]
+            idx = self._raw(ind["bufferView"], int(ind.get("byteOffset", 0)), n, idx_type, 1, where, decode)
+            vals = self._raw(val["bufferView"], int(val.get("byteOffset", 0)), n, dtype, width, where, decode)
+            if idx is None or vals is None or arr is None:
+                return np.zeros((0, width), dtype)
+            idx = idx[:, 0]
             if n and (idx.astype(np.int64).max() >= count or idx.astype(np.int64).min() < 0):
                 raise self.fail("shape_corrupt", f"accessors[{index}] sparse index out of range")
             arr[idx.astype(np.int64)] = vals
+        if arr is None:
+            return np.zeros((0, width), dtype)
         if acc.get("normalized") and dtype.kind in "iu":
             info = np.iinfo(dtype)
             return np.maximum(arr / float(info.max), -1.0)
@@ -310,19 +334,23 @@ def _mesh_nodes(d: _Doc) -> list[tuple[int, np.ndarray]]:
     else:
         children = {c for n in nodes if isinstance(n, dict) for c in n.get("children", [])}
         roots = [i for i in range(len(nodes)) if i not in children]
+    if len(nodes) > MAX_NODES:
+        raise d.fail("shape_too_many_nodes", f"{len(nodes)} nodes is more than the limit of {MAX_NODES}")
     out, seen = [], set()
-    stack = [(r, np.eye(4)) for r in reversed(roots)]
+    stack = [(r, np.eye(4), 0) for r in reversed(roots)]
     while stack:
-        i, parent = stack.pop()
+        i, parent, depth = stack.pop()
         node = d.item("nodes", i)
         if i in seen:
             raise d.fail("shape_corrupt", f"nodes[{i}] is reached twice (a cycle or several parents)")
+        if depth > MAX_DEPTH:
+            raise d.fail("shape_graph_too_deep", f"nodes[{i}] lies more than {MAX_DEPTH} levels deep")
         seen.add(i)
         world = parent @ _node_matrix(d, node, i)
         if "mesh" in node:
             d.item("meshes", node["mesh"])
             out.append((i, world))
-        stack.extend((c, world) for c in reversed(list(node.get("children", []))))
+        stack.extend((c, world, depth + 1) for c in reversed(list(node.get("children", []))))
     return out
 
 
@@ -461,8 +489,24 @@ def read_glb(path: str | Path, *, category: str | None = None, max_faces: int = 
         raise InputError(src, "shape_unreadable", f"cannot read the file: {err.strerror or err}") from err
     if not data:
         raise InputError(src, "shape_empty", "the file is empty (0 bytes)")
+    return _guarded(src, lambda: _read(src, p, data, category, max_faces))
+
+
+def check_glb(data: bytes, src: str = "shape", *, max_faces: int = 500_000) -> None:
+    """Check a GLB's header, chunks, JSON, URIs, node graph, face count and accessor bounds.
+
+    Decodes no geometry, so it is cheap enough for the API to run on an upload (a few ms for a
+    typical shape). Raises ``InputError`` with the same codes as ``read_glb``, which runs it first.
+    """
+    if not data:
+        raise InputError(src, "shape_empty", "the file is empty (0 bytes)")
+    _guarded(src, lambda: _inspect(src, data, max_faces))
+
+
+def _guarded(src: str, fn):
+    """``fn()``, with what a malformed document makes Python raise turned into ``shape_corrupt``."""
     try:
-        return _read(src, p, data, category, max_faces)
+        return fn()
     except InputError:
         raise
     except (
@@ -479,7 +523,8 @@ def read_glb(path: str | Path, *, category: str | None = None, max_faces: int = 
         raise InputError(src, "shape_corrupt", f"malformed glTF ({type(err).__name__}: {err})") from err
 
 
-def _read(src: str, p: Path, data: bytes, category: str | None, max_faces: int) -> Shape:
+def _inspect(src: str, data: bytes, max_faces: int) -> tuple[_Doc, list[tuple[int, np.ndarray]]]:
+    """The structural checks (see ``check_glb``); returns the document and its mesh nodes."""
     doc, bin_chunk = _parse_container(src, data)
     d = _Doc(src, doc, bin_chunk)
     for ext in d.list("extensionsRequired"):
@@ -491,17 +536,28 @@ def _read(src: str, p: Path, data: bytes, category: str | None, max_faces: int) 
     mesh_nodes = _mesh_nodes(d)
     if not mesh_nodes:
         raise d.fail("shape_no_parts", "no node of the scene holds a mesh")
-    total = sum(
-        _triangle_count(d, prim)
+    prims = [
+        prim
         for i, _ in mesh_nodes
         for prim in d.item("meshes", d.item("nodes", i)["mesh"]).get("primitives", [])
         if isinstance(prim, dict)
-    )
+    ]
+    total = sum(_triangle_count(d, prim) for prim in prims)
     if total > max_faces:
         raise d.fail("shape_too_many_faces", f"{total} triangles is more than the limit of {max_faces}")
     if total == 0:
         raise d.fail("shape_empty", "the meshes hold no triangles")
+    for prim in prims:  # after the count: a claimed million faces is refused as that, not as corrupt
+        if prim.get("mode", 4) in (4, 5, 6):
+            attrs = prim["attributes"]
+            for index in (attrs["POSITION"], prim.get("indices"), attrs.get("TEXCOORD_0")):
+                if index is not None:
+                    d.accessor(index, decode=False)
+    return d, mesh_nodes
 
+
+def _read(src: str, p: Path, data: bytes, category: str | None, max_faces: int) -> Shape:
+    d, mesh_nodes = _inspect(src, data, max_faces)
     entries, used = [], set()
     for i, world in mesh_nodes:
         mesh = _node_mesh(d, i, world)
