@@ -15,17 +15,18 @@ from pathlib import Path
 import numpy as np
 
 from export.textured import PartMaterials, textured_glb
-from services.assign import RegionPrediction, assign_parts
+from services.assign import PartAssignment, RegionPrediction, assign_parts
 from services.models import OnnxModel, load_model
 from services.oversegment import material_regions, superpixels
-from services.photo import load_photo, prepare_photo, separate_object
-from services.pose import estimate_pose
+from services.photo import PreparedPhoto, load_photo, prepare_photo, separate_object
+from services.pose import PoseEstimate, estimate_pose
 from services.predict import predict_regions
 from services.previews import render_previews
-from services.projection import render_parts, semantic_projection
-from services.translation import translate
+from services.projection import Projection, render_parts, semantic_projection
+from services.translation import Translation, translate
 from tmt.errors import InputError
 from tmt.labels import CATEGORIES, vocabulary
+from tmt.render.camera import Camera
 from tmt.render.renderer import RenderPart, ShapeRenderer
 from tmt.shapes import Shape, read_glb
 
@@ -69,6 +70,20 @@ class TransferResult:
     glb: bytes
     report: dict
     previews: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+@dataclass
+class Inference:
+    """What the stages before export produce (``TransferPipeline.infer``)."""
+
+    shape: Shape
+    prepared: PreparedPhoto  # the framed photo P_c and its mask (FRAME px)
+    pose: PoseEstimate
+    camera: Camera
+    projection: Projection  # O_s (FRAME px)
+    translation: Translation  # Ô_c and P̂_s (the translation network's size)
+    segments: np.ndarray  # superpixels of the photo at the translation size
+    assignments: list[PartAssignment]
 
 
 def _null_progress(stage: str, fraction: float) -> None:
@@ -151,6 +166,52 @@ class TransferPipeline:
             clock[0] = now
             progress(stage, fractions[stage])
 
+        inference = self.infer(photo, shape, options, photo_name=photo_name, shape_name=shape_name, done=done)
+        shape_obj, camera, assignments = inference.shape, inference.camera, inference.assignments
+        projection, translation, segments = inference.projection, inference.translation, inference.segments
+
+        part_materials = [PartMaterials(a.material_id, [m for m, _ in a.alternatives]) for a in assignments]
+        done("assign")
+
+        glb = textured_glb(shape_obj, part_materials, self.library)
+        done("export")
+
+        previews: dict[str, np.ndarray] = {}
+        if options.previews:
+            parts = [
+                RenderPart(rp.name, rp.label_id, rp.mesh, a.material_id)
+                for rp, a in zip(render_parts(shape_obj), assignments)
+            ]
+            previews = render_previews(
+                self.renderer(options.preview_size),
+                parts,
+                camera,
+                photo=inference.prepared.rgb,
+                projection_labels=projection.labels,
+                translated_labels=translation.segmentation,
+                translated_color=translation.color,
+                segments=segments,
+                size=options.preview_size,
+            )
+        done("previews")
+
+        report = self._report(shape_obj, inference.pose, camera, assignments, timings)
+        return TransferResult(glb=glb, report=report, previews=previews)
+
+    def infer(
+        self,
+        photo: str | Path | bytes,
+        shape: str | Path | bytes,
+        options: TransferOptions | None = None,
+        *,
+        photo_name: str | None = None,
+        shape_name: str | None = None,
+        done: Callable[[str], None] | None = None,
+    ) -> Inference:
+        """Every stage up to the material assignment, with the intermediate images kept (the evaluation
+        and its baselines reuse them). ``done(stage)`` is called after each stage."""
+        options = options or TransferOptions()
+        done = done or (lambda stage: None)
         if options.category is not None and options.category not in CATEGORIES:
             raise InputError("category", "category_unknown", f"unknown category {options.category!r}; expected one of {', '.join(CATEGORIES)}")
         photo_obj = load_photo(photo, name=photo_name, max_pixels=options.max_pixels)
@@ -175,34 +236,7 @@ class TransferPipeline:
 
         assignments, segments = self._predict(shape_obj, prepared, projection, translation, options.top_k)
         done("predict")
-
-        part_materials = [PartMaterials(a.material_id, [m for m, _ in a.alternatives]) for a in assignments]
-        done("assign")
-
-        glb = textured_glb(shape_obj, part_materials, self.library)
-        done("export")
-
-        previews: dict[str, np.ndarray] = {}
-        if options.previews:
-            parts = [
-                RenderPart(rp.name, rp.label_id, rp.mesh, a.material_id)
-                for rp, a in zip(render_parts(shape_obj), assignments)
-            ]
-            previews = render_previews(
-                self.renderer(options.preview_size),
-                parts,
-                camera,
-                photo=prepared.rgb,
-                projection_labels=projection.labels,
-                translated_labels=translation.segmentation,
-                translated_color=translation.color,
-                segments=segments,
-                size=options.preview_size,
-            )
-        done("previews")
-
-        report = self._report(shape_obj, pose, camera, assignments, timings)
-        return TransferResult(glb=glb, report=report, previews=previews)
+        return Inference(shape_obj, prepared, pose, camera, projection, translation, segments, assignments)
 
     def _read_shape(self, shape, shape_name, options: TransferOptions) -> Shape:
         if isinstance(shape, bytes):
@@ -220,12 +254,12 @@ class TransferPipeline:
     def _predict(self, shape: Shape, prepared, projection, translation, top_k: int):
         """Predictions on both pairs, then the assignment rule."""
         size = translation.segmentation.shape[0]
-        photo_rgb = _resize_rgb(prepared.rgb, size)
-        photo_mask = _resize_mask(prepared.mask, size)
+        photo_rgb = resize_rgb(prepared.rgb, size)
+        photo_mask = resize_mask(prepared.mask, size)
         segments = superpixels(photo_rgb, photo_mask)
         regions = material_regions(segments, translation.segmentation)
 
-        proj_parts = _resize_mask(projection.parts + 1, size, keep_values=True) - 1  # (S, S) part index
+        proj_parts = resize_mask(projection.parts + 1, size, keep_values=True) - 1  # (S, S) part index
         visible = [i for i in range(len(shape.parts)) if (proj_parts == i).sum() >= 12]
         proj_masks = [proj_parts == i for i in visible]
 
@@ -276,13 +310,13 @@ class TransferPipeline:
         }
 
 
-def _resize_rgb(rgb: np.ndarray, size: int) -> np.ndarray:
+def resize_rgb(rgb: np.ndarray, size: int) -> np.ndarray:
     import cv2
 
     return rgb if rgb.shape[0] == size else cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
 
 
-def _resize_mask(mask: np.ndarray, size: int, keep_values: bool = False) -> np.ndarray:
+def resize_mask(mask: np.ndarray, size: int, keep_values: bool = False) -> np.ndarray:
     import cv2
 
     if mask.shape[0] == size:

@@ -6,7 +6,7 @@ import argparse
 import importlib
 import logging
 
-NETWORKS = ("material", "pose", "translation")
+NETWORKS = ("material", "pose", "translation", "segmentation")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

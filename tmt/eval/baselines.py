@@ -1,0 +1,106 @@
+"""The two baselines of the paper's comparison (section 5), both with our material network.
+
+* **PhotoShape** (Park et al. 2018): the shape's projection is aligned to the exemplar's silhouette
+  by an image-space deformation (here dense optical flow between the two masks' signed distance
+  fields, Farneback), and each part takes the material predicted on its aligned region of the photo.
+* **PhotoShape+**: a segmentation network trained here (``models/segmentation_<category>.onnx``, a
+  small U-Net standing in for DeepLabv3+) segments the photo; a part whose label the network finds
+  takes the material predicted on that segment, every other part its PhotoShape alignment result.
+
+Both reuse our pipeline's photo separation, pose and projection (``TransferPipeline.infer``), so
+they differ from our method only in how the photo's regions are matched to the parts.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from services.assign import RegionPrediction, assign_parts
+from services.models import OnnxModel
+from services.pipeline import EXEMPLAR_PREDICTOR, Inference, TransferPipeline, resize_mask, resize_rgb
+from services.predict import predict_regions
+from services.preprocess import normalise
+from tmt.labels import vocabulary
+
+MIN_REGION_PX = 12  # as the pipeline: smaller regions give no prediction
+
+
+def _distance_image(mask: np.ndarray) -> np.ndarray:
+    """A smooth image of a mask for optical flow: the signed distance to its edge, scaled to uint8."""
+    inside = ndimage.distance_transform_edt(mask)
+    outside = ndimage.distance_transform_edt(~mask)
+    signed = np.clip(inside - outside, -32, 32)
+    return ((signed + 32) * (255 / 64)).astype(np.uint8)
+
+
+def align_parts(projection_parts: np.ndarray, photo_mask: np.ndarray) -> np.ndarray:
+    """Warp the projection's part-index map (-1 = background) onto the photo's silhouette.
+
+    Flow from the photo's distance image to the projection's says, for each photo pixel, where its
+    match lies in the projection; photo pixels that land on background take the nearest part.
+    """
+    a = _distance_image(photo_mask)
+    b = _distance_image(projection_parts >= 0)
+    flow = cv2.calcOpticalFlowFarneback(a, b, None, 0.5, 4, 21, 5, 7, 1.5, 0)
+    h, w = photo_mask.shape
+    grid_x, grid_y = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+    warped = cv2.remap(
+        projection_parts.astype(np.float32),
+        grid_x + flow[..., 0],
+        grid_y + flow[..., 1],
+        interpolation=cv2.INTER_NEAREST,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=-1,
+    ).astype(np.int64)
+    if (warped >= 0).any():
+        _, (iy, ix) = ndimage.distance_transform_edt(warped < 0, return_indices=True)
+        warped = warped[iy, ix]
+    return np.where(photo_mask, warped, -1)
+
+
+def _photo_at(inference: Inference) -> tuple[np.ndarray, np.ndarray, int]:
+    size = inference.translation.segmentation.shape[0]
+    return resize_rgb(inference.prepared.rgb, size), resize_mask(inference.prepared.mask, size), size
+
+
+def photoshape(pipeline: TransferPipeline, inference: Inference) -> tuple[list[int], np.ndarray]:
+    """Material id per part, and the aligned part map (the photo's layout)."""
+    assignments, aligned = _photoshape_assign(pipeline, inference, {})
+    return [a.material_id for a in assignments], aligned
+
+
+def _photoshape_assign(pipeline, inference: Inference, exemplar_regions: dict):
+    rgb, mask, size = _photo_at(inference)
+    proj_parts = resize_mask(inference.projection.parts + 1, size, keep_values=True) - 1
+    aligned = align_parts(proj_parts, mask)
+    shape = inference.shape
+    present = [i for i in range(len(shape.parts)) if (aligned == i).sum() >= MIN_REGION_PX]
+    probs = predict_regions(pipeline.model(EXEMPLAR_PREDICTOR), rgb, mask, [aligned == i for i in present])
+    by_part = {i: [RegionPrediction(p, int((aligned == i).sum()))] for i, p in zip(present, probs)}
+    parts = [(p.name, p.label) for p in shape.parts]
+    return assign_parts(shape.category, parts, exemplar_regions, by_part), aligned
+
+
+def segment_photo(model: OnnxModel, inference: Inference) -> np.ndarray:
+    """The segmentation network's label map of the framed photo, at the translation size."""
+    rgb, mask, size = _photo_at(inference)
+    s = int(model.sidecar["input_size"])
+    x = normalise(cv2.resize(inference.prepared.rgb, (s, s), interpolation=cv2.INTER_AREA), model.sidecar)
+    logits = model.run(image=x[None])["label_logits"][0]  # (L+1, s, s)
+    labels = (logits[1:].argmax(axis=0) + 1).astype(np.uint8)
+    labels = cv2.resize(labels, (size, size), interpolation=cv2.INTER_NEAREST)
+    return np.where(mask, labels, 0).astype(np.uint8)
+
+
+def photoshape_plus(pipeline: TransferPipeline, inference: Inference, seg_model: OnnxModel) -> tuple[list[int], np.ndarray]:
+    """Material id per part, and the predicted segmentation of the photo."""
+    rgb, mask, _ = _photo_at(inference)
+    labels = segment_photo(seg_model, inference)
+    vocab = vocabulary(inference.shape.category)
+    found = [int(v) for v in np.unique(labels) if v and (labels == v).sum() >= MIN_REGION_PX]
+    probs = predict_regions(pipeline.model(EXEMPLAR_PREDICTOR), rgb, mask, [labels == v for v in found])
+    regions = {vocab.path_of(v): [RegionPrediction(p, int((labels == v).sum()))] for v, p in zip(found, probs)}
+    assignments, _ = _photoshape_assign(pipeline, inference, regions)
+    return [a.material_id for a in assignments], labels
