@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import hmac
 from dataclasses import dataclass
 from functools import lru_cache
@@ -74,11 +75,16 @@ def get_tenant(settings: SettingsDep, authorization: Annotated[str | None, Heade
     scheme, _, key = authorization.partition(" ")
     if scheme.lower() != "bearer" or not key.strip():
         raise ApiError(401, "unauthorized", "use Authorization: Bearer <key>", headers=challenge)
-    key = key.strip()
-    for known, tenant in settings.api_keys.items():
-        if hmac.compare_digest(known.encode(), key.encode()):
-            return Tenant(tenant)
-    raise ApiError(401, "invalid_api_key", "the API key is not valid", headers=challenge)
+    # Keys are kept as SHA-256 digests; every one is compared, in constant time, with no early exit, so
+    # the time taken says nothing about which key (or how much of one) matched.
+    digest = hashlib.sha256(key.strip().encode()).digest()
+    found = None
+    for known, tenant in settings.key_digests():
+        if hmac.compare_digest(known, digest):
+            found = tenant
+    if found is None:
+        raise ApiError(401, "invalid_api_key", "the API key is not valid", headers=challenge)
+    return Tenant(found)
 
 
 TenantDep = Annotated[Tenant, Depends(get_tenant)]

@@ -23,27 +23,70 @@ class CallbackURLError(ValueError):
     """The callback URL is not allowed (scheme, host, address)."""
 
 
+# Refused even where private receivers are allowed (tests, a compose network): cloud metadata services
+# (AWS/GCP/Azure 169.254.169.254, AWS IPv6 fd00:ec2::254, Alibaba 100.100.100.200) and, below, the rest of
+# link-local, multicast and the unspecified address.
+METADATA = {ipaddress.ip_address(a) for a in ("169.254.169.254", "fd00:ec2::254", "100.100.100.200")}
+_NAT64 = ipaddress.ip_network("64:ff9b::/96")
+_IPV4_COMPATIBLE = ipaddress.ip_network("::/96")
+
+Address = ipaddress.IPv4Address | ipaddress.IPv6Address
+
+
+def _embedded(address: Address) -> list[Address]:
+    """The address and every IPv4 address it carries (mapped, NAT64, IPv4-compatible, 6to4, Teredo):
+    ``::ffff:127.0.0.1`` or ``64:ff9b::a00:1`` reach the IPv4 host they name."""
+    out: list[Address] = [address]
+    if isinstance(address, ipaddress.IPv6Address):
+        if address.ipv4_mapped:
+            out.append(address.ipv4_mapped)
+        if address in _NAT64 or address in _IPV4_COMPATIBLE:
+            out.append(ipaddress.IPv4Address(int(address) & 0xFFFFFFFF))
+        if address.sixtofour:
+            out.append(address.sixtofour)
+        if address.teredo:
+            out.extend(address.teredo)
+    return out
+
+
+def address_refusal(address: Address, allow_private: bool = False) -> str | None:
+    """Why a webhook must not be sent to ``address`` (None if it may)."""
+    for a in _embedded(address):
+        if a in METADATA:
+            return f"a cloud metadata address ({address})"
+        if a.is_link_local or a.is_multicast or a.is_unspecified or (a.version == 4 and a.is_reserved):
+            return f"a link-local, multicast or reserved address ({address})"
+        if not allow_private and not a.is_global:
+            return f"a non-public address ({address})"
+    return None
+
+
 def check_callback_url(url: str, allow_private: bool = False) -> str:
-    """Return the URL if it may be called; CallbackURLError says why not."""
+    """Return the URL if it may be called; CallbackURLError says why not.
+
+    Every address the host resolves to must be public (``allow_private`` admits loopback and private
+    ranges, never metadata or link-local). The worker checks again just before each delivery.
+    """
     parts = urlsplit(url)
     if parts.scheme not in ("http", "https"):
         raise CallbackURLError("the callback URL must use http or https")
-    if not parts.hostname:
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        raise CallbackURLError("the callback URL has an invalid port") from None
+    if not host:
         raise CallbackURLError("the callback URL has no host")
     if parts.username or parts.password:
         raise CallbackURLError("the callback URL must not carry credentials")
-    if allow_private:
-        return url
     try:
-        infos = socket.getaddrinfo(parts.hostname, parts.port or 443, proto=socket.IPPROTO_TCP)
-    except socket.gaierror:
-        raise CallbackURLError(f"the callback host {parts.hostname} does not resolve") from None
+        infos = socket.getaddrinfo(host, port or 443, proto=socket.IPPROTO_TCP)
+    except (socket.gaierror, UnicodeError):
+        raise CallbackURLError(f"the callback host {host} does not resolve") from None
     for info in infos:
         address = ipaddress.ip_address(info[4][0].split("%", 1)[0])
-        if not address.is_global or address.is_multicast:
-            raise CallbackURLError(
-                f"the callback host {parts.hostname} resolves to a non-public address ({address})"
-            )
+        why = address_refusal(address, allow_private)
+        if why:
+            raise CallbackURLError(f"the callback host {host} resolves to {why}")
     return url
 
 

@@ -6,18 +6,25 @@ secret are refused, so a deployment cannot run with the values from the README.
 
 from __future__ import annotations
 
+import hashlib
 import re
 from functools import lru_cache
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, PrivateAttr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 REPO = Path(__file__).resolve().parents[1]
 PLACEHOLDER_KEY = "dev-key"
 PLACEHOLDER_SECRET = "changethis"
 _TENANT = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+_HASHED_KEY = re.compile(r"^sha256:[0-9a-f]{64}$")
+
+
+def hash_key(key: str) -> str:
+    """How a key is written in TMT_API_KEYS: ``sha256:<hex>`` (``printf %s KEY | sha256sum`` gives the hex)."""
+    return "sha256:" + hashlib.sha256(key.encode()).hexdigest()
 
 
 class Settings(BaseSettings):
@@ -35,8 +42,10 @@ class Settings(BaseSettings):
     models_dir: Path | None = None
     node_modules_dir: Path = REPO / "node_modules"
 
-    # API key -> tenant, as JSON: TMT_API_KEYS='{"k1": "acme", "k2": "globex"}'.
+    # API key -> tenant, as JSON, each key stored as its SHA-256: TMT_API_KEYS='{"sha256:<hex>": "acme"}'
+    # (hash_key). Plain keys ('{"k1": "acme"}') are accepted in development only, and hashed at load.
     api_keys: dict[str, str] = Field(default_factory=lambda: {PLACEHOLDER_KEY: "dev"})
+    _key_digests: list[tuple[bytes, str]] = PrivateAttr(default_factory=list)
 
     # Limits, each with its own error code.
     max_upload_bytes: int = 25_000_000  # per file: upload_too_large (413)
@@ -70,8 +79,14 @@ class Settings(BaseSettings):
     @model_validator(mode="after")
     def _check(self) -> Settings:
         if self.environment != "development":
-            if PLACEHOLDER_KEY in self.api_keys:
+            if PLACEHOLDER_KEY in self.api_keys or hash_key(PLACEHOLDER_KEY) in self.api_keys:
                 raise ValueError(f"TMT_API_KEYS still holds the placeholder key {PLACEHOLDER_KEY!r}")
+            plain = [k for k in self.api_keys if not _HASHED_KEY.match(k)]
+            if plain:
+                raise ValueError(
+                    f"TMT_API_KEYS holds {len(plain)} plain key(s); outside development store each as"
+                    " sha256:<hex of its SHA-256>"
+                )
             if self.webhook_secret == PLACEHOLDER_SECRET:
                 raise ValueError("TMT_WEBHOOK_SECRET is the placeholder; set a secret")
             if self.stage_delay_s:
@@ -79,9 +94,17 @@ class Settings(BaseSettings):
         for tenant in self.api_keys.values():
             if not _TENANT.match(tenant):
                 raise ValueError(f"tenant name {tenant!r} must match {_TENANT.pattern}")
+        self._key_digests = [
+            (bytes.fromhex(k[7:]) if _HASHED_KEY.match(k) else hashlib.sha256(k.encode()).digest(), tenant)
+            for k, tenant in self.api_keys.items()
+        ]
         if not self.visibility_timeout_s > self.task_time_limit_s >= self.task_soft_time_limit_s:
             raise ValueError("need visibility_timeout_s > task_time_limit_s >= task_soft_time_limit_s")
         return self
+
+    def key_digests(self) -> list[tuple[bytes, str]]:
+        """(SHA-256 digest of the key, tenant) for every API key; the plain keys are not kept here."""
+        return self._key_digests
 
 
 @lru_cache

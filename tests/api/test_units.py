@@ -10,11 +10,11 @@ from api.webhook import CallbackURLError, check_callback_url, sign, verify
 
 
 def test_settings_refuse_placeholders_outside_development():
-    from tmt.settings import Settings
+    from tmt.settings import Settings, hash_key
 
     with pytest.raises(ValueError, match="placeholder"):
         Settings(environment="production")
-    Settings(environment="production", api_keys={"real": "acme"}, webhook_secret="s3cret")
+    Settings(environment="production", api_keys={hash_key("real"): "acme"}, webhook_secret="s3cret")
     with pytest.raises(ValueError, match="visibility_timeout"):
         Settings(visibility_timeout_s=10, task_time_limit_s=60)
     with pytest.raises(ValueError, match="tenant"):

@@ -266,17 +266,16 @@ def _set(path: str, value):
     return fn
 
 
-def external_uri_glb(uri: str, image_uri: str | None = None) -> bytes:
-    """A GLB whose buffer (and optionally an image) lives at ``uri``: must be refused, never fetched."""
-
-    def fn(doc):
+def external_uri_glb(uri: str | None, image_uri: str | None = None) -> bytes:
+    """A GLB whose buffer (``uri``; None keeps the BIN chunk) or an image lives elsewhere: must be refused,
+    never fetched."""
+    doc, bin_chunk = _doc()
+    if uri is not None:
         doc["buffers"][0]["uri"] = uri
-        if image_uri:
-            doc["images"] = [{"uri": image_uri}]
-
-    doc, _ = _doc()
-    fn(doc)
-    return _glb_parts(doc, b"")
+        bin_chunk = b""
+    if image_uri:
+        doc["images"] = [{"uri": image_uri}]
+    return _glb_parts(doc, bin_chunk)
 
 
 def _deep_graph(depth: int) -> bytes:
