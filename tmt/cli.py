@@ -17,6 +17,7 @@ _COMMAND_MODULES = (
     "tmt.bench.cli",
     "services.cli",
     "tmt.demo",
+    "tmt.eval.cli",
     "tmt.sample",
     "training.cli",
     "api.cli",

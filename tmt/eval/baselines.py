@@ -85,7 +85,7 @@ def _photoshape_assign(pipeline, inference: Inference, exemplar_regions: dict):
 
 def segment_photo(model: OnnxModel, inference: Inference) -> np.ndarray:
     """The segmentation network's label map of the framed photo, at the translation size."""
-    rgb, mask, size = _photo_at(inference)
+    _rgb, mask, size = _photo_at(inference)
     s = int(model.sidecar["input_size"])
     x = normalise(cv2.resize(inference.prepared.rgb, (s, s), interpolation=cv2.INTER_AREA), model.sidecar)
     logits = model.run(image=x[None])["label_logits"][0]  # (L+1, s, s)
@@ -94,13 +94,17 @@ def segment_photo(model: OnnxModel, inference: Inference) -> np.ndarray:
     return np.where(mask, labels, 0).astype(np.uint8)
 
 
-def photoshape_plus(pipeline: TransferPipeline, inference: Inference, seg_model: OnnxModel) -> tuple[list[int], np.ndarray]:
+def photoshape_plus(
+    pipeline: TransferPipeline, inference: Inference, seg_model: OnnxModel
+) -> tuple[list[int], np.ndarray]:
     """Material id per part, and the predicted segmentation of the photo."""
     rgb, mask, _ = _photo_at(inference)
     labels = segment_photo(seg_model, inference)
     vocab = vocabulary(inference.shape.category)
     found = [int(v) for v in np.unique(labels) if v and (labels == v).sum() >= MIN_REGION_PX]
     probs = predict_regions(pipeline.model(EXEMPLAR_PREDICTOR), rgb, mask, [labels == v for v in found])
-    regions = {vocab.path_of(v): [RegionPrediction(p, int((labels == v).sum()))] for v, p in zip(found, probs)}
+    regions = {
+        vocab.path_of(v): [RegionPrediction(p, int((labels == v).sum()))] for v, p in zip(found, probs)
+    }
     assignments, _ = _photoshape_assign(pipeline, inference, regions)
     return [a.material_id for a in assignments], labels

@@ -71,8 +71,13 @@ def unseen_rig() -> LightRig:
 
 def _drop_labels(shape: Shape, rng: np.random.Generator) -> tuple[Shape, list[str]]:
     """``shape`` without every part of one or two of its labels (never all of them)."""
-    labels = shape.labels()
-    count = min(len(labels) - 1, int(rng.integers(1, 3)))
+    # The label with the largest extent (a seat, a tabletop, a mattress) stays: without it the
+    # exemplar would not read as the category any more.
+    extent = {}
+    for p in shape.parts:
+        extent[p.label] = extent.get(p.label, 0.0) + float(np.prod(np.ptp(p.mesh.bounds, axis=0) + 1e-3))
+    labels = sorted(extent, key=extent.get)[:-1]
+    count = min(len(labels), int(rng.integers(1, 3)))
     if count < 1:
         return shape, []
     dropped = [labels[i] for i in rng.choice(len(labels), count, replace=False)]
@@ -103,7 +108,9 @@ def _shapes(category: str, group: str, k: int, seed: int) -> tuple[Shape, Shape,
     return shape_a, shape_b, info
 
 
-def build_pair(config: BenchmarkConfig, category: str, group: str, k: int, out: Path, renderer, library) -> dict:
+def build_pair(
+    config: BenchmarkConfig, category: str, group: str, k: int, out: Path, renderer, library
+) -> dict:
     from tmt.render.lights import RIGS
 
     pid = pair_id(category, group, k)
@@ -111,7 +118,9 @@ def build_pair(config: BenchmarkConfig, category: str, group: str, k: int, out: 
     pair_dir.mkdir(parents=True, exist_ok=True)
     vocab = vocabulary(category)
     shape_a, shape_b, info = _shapes(category, group, k, config.seed)
-    rng = np.random.default_rng([config.seed, _STREAM, 99, CATEGORIES.index(category), GROUPS.index(group), k])
+    rng = np.random.default_rng(
+        [config.seed, _STREAM, 99, CATEGORIES.index(category), GROUPS.index(group), k]
+    )
     labels_a, labels_b = [p.label for p in shape_a.parts], [p.label for p in shape_b.parts]
     materials_a = assign_materials(category, labels_a, library, rng)
     own_b = assign_materials(category, labels_b, library, rng)
@@ -123,7 +132,9 @@ def build_pair(config: BenchmarkConfig, category: str, group: str, k: int, out: 
 
     from PIL import Image
 
-    renderer.set_shape([RenderPart(p.name, vocab.id_of(p.label), p.mesh, m) for p, m in zip(shape_a.parts, materials_a)])
+    renderer.set_shape(
+        [RenderPart(p.name, vocab.id_of(p.label), p.mesh, m) for p, m in zip(shape_a.parts, materials_a)]
+    )
     view = renderer.render_view(camera_a, rig)
     photo = composite(view.color, background)
     Image.fromarray(photo).save(pair_dir / "photo.png")
@@ -170,7 +181,9 @@ def build_benchmark(config: BenchmarkConfig, out: str | Path, library=None, log=
     manifest = out / "manifest.json"
     settings = {"config": asdict(config), "format": 1}
     if manifest.exists() and json.loads(manifest.read_text()) != json.loads(json.dumps(settings)):
-        raise ValueError(f"{out} holds a benchmark built with other settings; remove it or choose another --data")
+        raise ValueError(
+            f"{out} holds a benchmark built with other settings; remove it or choose another --data"
+        )
     manifest.write_text(json.dumps(settings, indent=1))
     library = library or load_library()
     records = []

@@ -22,7 +22,9 @@ from services.preprocess import framed, normalise
 from tmt.render.lights import Light, LightRig
 
 
-def part_scores(assigned: list[int], truth: list[int | None], D: np.ndarray, material_category: np.ndarray) -> dict:
+def part_scores(
+    assigned: list[int], truth: list[int | None], D: np.ndarray, material_category: np.ndarray
+) -> dict:
     """Per-part outcomes where the truth is defined (``None``: no ground truth for that part)."""
     pairs = [(a, t) for a, t in zip(assigned, truth) if t is not None]
     return {
@@ -55,7 +57,9 @@ def mean_offdiagonal(D: np.ndarray) -> float:
 
 def rig_from_json(data: dict) -> LightRig:
     lights = tuple(
-        Light(lt["kind"], tuple(lt["color"]), lt["intensity"], tuple(lt["direction"]), lt.get("distance", 0.0))
+        Light(
+            lt["kind"], tuple(lt["color"]), lt["intensity"], tuple(lt["direction"]), lt.get("distance", 0.0)
+        )
         for lt in data["lights"]
     )
     return LightRig(data["name"], data["ambient"], lights)

@@ -1,0 +1,227 @@
+"""Run every method on every benchmark pair and collect what the tables, plots and gallery need.
+
+For each pair: our method end to end (``TransferPipeline.infer``), the two baselines on the same
+photo separation, pose and projection, the image metric for each, Table 1's predictions on the
+exemplar's true part regions (synthetic pairs), Table 2's on the two translated pairs with the
+predictors before and after fine-tuning, and, for the robustness group, our method on the mirrored
+photo and on the photo under unseen lighting.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from services.models import ModelError, load_model
+from services.oversegment import material_regions
+from services.pipeline import TransferOptions, TransferPipeline, resize_mask, resize_rgb
+from services.predict import predict_regions
+from tmt.eval.baselines import MIN_REGION_PX, photoshape, photoshape_plus
+from tmt.eval.benchmark import camera_from
+from tmt.eval.metrics import lab_distance, over_white, part_scores, rig_from_json
+from tmt.labels import vocabulary
+from tmt.render.renderer import RenderPart, ShapeRenderer
+from tmt.vision.crop import crop_resize
+
+METHODS = ("ours", "photoshape", "photoshape_plus")
+# Table 1 (synthetic pairs) and Table 2 (translated pairs): name -> model file stem (committed or variant).
+TABLE1 = {"setting1": "material_setting1", "setting2": "material_setting2", "setting3": "material"}
+TABLE2 = {
+    "exemplar_pair": {
+        "before": "material",
+        "finetuned": "material_exemplar_nolc",
+        "finetuned_lc": "material_exemplar",
+    },
+    "projection_pair": {
+        "before": "material",
+        "finetuned": "material_projection_nolc",
+        "finetuned_lc": "material_projection",
+    },
+}
+ROBUSTNESS = {"mirrored": "photo_mirrored.png", "unseen_light": "photo_unseen_light.png"}
+
+
+@dataclass
+class PairResult:
+    record: dict
+    scores: dict[str, dict] = field(default_factory=dict)  # method -> part scores
+    image_l2: dict[str, float] = field(default_factory=dict)
+    renders: dict[str, np.ndarray] = field(default_factory=dict)  # method / "truth" -> (S, S, 3)
+    table1: dict[str, dict] = field(default_factory=dict)
+    table2: dict[str, dict[str, dict]] = field(default_factory=dict)
+    robustness: dict[str, dict] = field(default_factory=dict)
+    diagnostics: dict = field(default_factory=dict)
+    panels: dict[str, np.ndarray] = field(default_factory=dict)  # gallery images
+    mask: np.ndarray | None = None
+
+
+class Evaluator:
+    def __init__(self, models_dir, variants: dict[str, Path], image_size: int = 128) -> None:
+        self.pipeline = TransferPipeline(models_dir=models_dir)
+        self.pipeline.load_models()
+        self.library = self.pipeline.library
+        self.D = self.library.distances()
+        cats = sorted({s.category for s in self.library.specs})
+        self.material_category = np.array([cats.index(s.category) for s in self.library.specs])
+        self.models_dir = models_dir
+        self.variants = variants
+        self.image_size = image_size
+        self.renderer = ShapeRenderer(image_size, self.library)
+        self._models: dict[str, object] = {}
+
+    def model(self, stem: str):
+        """A committed model or an exported variant; None when the variant is not available."""
+        if stem not in self._models:
+            if stem in self.variants:
+                self._models[stem] = load_model(stem, self.variants[stem].parent)
+            else:
+                try:
+                    self._models[stem] = load_model(stem, self.models_dir)
+                except ModelError:  # a variant or baseline model that was not exported
+                    self._models[stem] = None
+        return self._models[stem]
+
+    def close(self) -> None:
+        self.renderer.close()
+        self.pipeline.close()
+
+    # -- helpers
+    def _score(self, assigned, truth) -> dict:
+        return part_scores(assigned, truth, self.D, self.material_category)
+
+    def _predict_ids(self, stem: str, rgb, mask, region_masks) -> list[int] | None:
+        model = self.model(stem)
+        if model is None:
+            return None
+        return [int(p.argmax()) for p in predict_regions(model, rgb, mask, region_masks)]
+
+    def _render(self, shape, materials: list[int], camera, rig) -> tuple[np.ndarray, np.ndarray]:
+        vocab = vocabulary(shape.category)
+        self.renderer.set_shape(
+            [RenderPart(p.name, vocab.id_of(p.label), p.mesh, m) for p, m in zip(shape.parts, materials)]
+        )
+        rgba, _ = self.renderer.render_color(camera, rig)
+        return over_white(rgba), rgba[..., 3] > 0
+
+    # -- one pair
+    def evaluate_pair(self, pair_dir: Path, record: dict, robustness: bool) -> PairResult:
+        result = PairResult(record)
+        category = record["category"]
+        options = TransferOptions(category=category, previews=False)
+        photo = (pair_dir / "photo.png").read_bytes()
+        shape_bytes = (pair_dir / "shape.glb").read_bytes()
+        inference = self.pipeline.infer(
+            photo, shape_bytes, options, photo_name="photo.png", shape_name="shape.glb"
+        )
+        shape = inference.shape
+        target = record["target"]["parts"]
+        if [p.name for p in shape.parts] != [p["name"] for p in target]:
+            raise RuntimeError(f"{pair_dir}: the GLB's parts are not the record's")
+        truth_all = [p["material_id"] for p in target]
+        truth = [p["material_id"] if p["source"] == "label" else None for p in target]
+        assigned = {
+            "ours": [a.material_id for a in inference.assignments],
+            "photoshape": photoshape(self.pipeline, inference)[0],
+        }
+        seg_model = self.model(f"segmentation_{category}")
+        segmentation = None
+        if seg_model is not None:
+            assigned["photoshape_plus"], segmentation = photoshape_plus(self.pipeline, inference, seg_model)
+        camera, rig = camera_from(record), rig_from_json(record["light_rig"])
+        result.renders["truth"], result.mask = self._render(shape, truth_all, camera, rig)
+        for method, ids in assigned.items():
+            result.scores[method] = self._score(ids, truth)
+            result.renders[method], _ = self._render(shape, ids, camera, rig)
+            result.image_l2[method] = lab_distance(
+                result.renders[method], result.renders["truth"], result.mask
+            )
+
+        # The exemplar's true labels and materials in the translation's frame.
+        size = inference.translation.segmentation.shape[0]
+        rgb, mask = resize_rgb(inference.prepared.rgb, size), resize_mask(inference.prepared.mask, size)
+        vocab = vocabulary(category)
+        full_labels = np.array(Image.open(pair_dir / "photo_labels.png"))
+        true_labels = crop_resize(full_labels, inference.prepared.box, size, nearest=True)
+        label_material = {vocab.id_of(p["label"]): p["material_id"] for p in record["exemplar"]["parts"]}
+        material_map = np.vectorize(lambda v: label_material.get(int(v), -1))(true_labels)
+
+        # Table 1: the material network on the exemplar's true part regions (the part's own material).
+        present = [int(v) for v in np.unique(true_labels) if v and (true_labels == v).sum() >= MIN_REGION_PX]
+        region_masks = [true_labels == v for v in present]
+        region_truth = [label_material[v] for v in present]
+        for setting, stem in TABLE1.items():
+            ids = self._predict_ids(stem, rgb, mask, region_masks)
+            if ids is not None:
+                result.table1[setting] = self._score(ids, region_truth)
+
+        # Table 2: the two translated pairs.
+        regions = material_regions(inference.segments, inference.translation.segmentation)
+        ex_masks, ex_truth = [], []
+        for r in regions:
+            values = material_map[r.mask]
+            values = values[values >= 0]
+            if len(values) >= r.area // 2:  # mostly on the object: the dominant true material is the truth
+                ex_masks.append(r.mask)
+                ex_truth.append(Counter(values.tolist()).most_common(1)[0][0])
+        proj_parts = resize_mask(inference.projection.parts + 1, size, keep_values=True) - 1
+        visible = [i for i in range(len(shape.parts)) if (proj_parts == i).sum() >= MIN_REGION_PX]
+        pr_masks, pr_truth = [proj_parts == i for i in visible], [truth_all[i] for i in visible]
+        for pair, rows in TABLE2.items():
+            result.table2[pair] = {}
+            for row, stem in rows.items():
+                if pair == "exemplar_pair":
+                    ids = self._predict_ids(stem, rgb, mask, ex_masks)
+                    truth_row = ex_truth
+                else:
+                    ids = self._predict_ids(stem, inference.translation.color, proj_parts >= 0, pr_masks)
+                    truth_row = pr_truth
+                if ids is not None:
+                    result.table2[pair][row] = self._score(ids, truth_row)
+
+        # Diagnostics for the failure analysis.
+        seg = inference.translation.segmentation
+        on_object = true_labels > 0
+        true_az = record["camera"]["azimuth_deg"]
+        az_error = (inference.camera.azimuth_deg - true_az + 180) % 360 - 180
+        result.diagnostics = {
+            "azimuth_error_deg": round(float(az_error), 1),
+            "mirrored": bool(abs(inference.camera.azimuth_deg + true_az) + 15 < abs(az_error)),
+            "translated_seg_accuracy": round(float((seg[on_object] == true_labels[on_object]).mean()), 3)
+            if on_object.any()
+            else None,
+            "matched_parts": sum(t is not None for t in truth),
+            "parts": len(truth),
+        }
+        if segmentation is not None:
+            result.diagnostics["photoshape_plus_seg_accuracy"] = round(
+                float((segmentation[on_object] == true_labels[on_object]).mean()), 3
+            )
+        result.panels = {
+            "exemplar": rgb,
+            "projection": inference.projection.labels,
+            "translated_seg": seg,
+            "translated_color": inference.translation.color,
+        }
+
+        if robustness:
+            for variant, name in ROBUSTNESS.items():
+                inf = self.pipeline.infer((pair_dir / name).read_bytes(), shape_bytes, options)
+                result.robustness[variant] = self._score([a.material_id for a in inf.assignments], truth)
+            result.robustness["original"] = result.scores["ours"]
+        return result
+
+
+def evaluate_all(evaluator: Evaluator, data_dir: Path, records: list[dict], robustness_every: int, log=None):
+    results, started = [], time.perf_counter()
+    for i, record in enumerate(records):
+        results.append(
+            evaluator.evaluate_pair(data_dir / record["pair_id"], record, i % robustness_every == 0)
+        )
+        if log and (i + 1) % 10 == 0:
+            log(f"[{i + 1}/{len(records)}] {time.perf_counter() - started:.0f} s")
+    return results

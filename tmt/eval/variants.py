@@ -1,0 +1,40 @@
+"""The ablation networks that are not committed (60 MB budget): exported from their training runs.
+
+Table 1 compares the material network trained with Settings 1, 2 and 3; only Setting 3 ships
+(``models/material.onnx``). Table 2 compares fine-tuning with and without L_c; only the L_c pair
+ships. The others are exported here from ``runs/`` (``make models-material-ablation`` retrains them)
+into ``out/eval/variants/``; without their checkpoints (or torch) their rows read "not available".
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+VARIANT_RUNS = {
+    "material_setting1": "material-setting1/model.pt",
+    "material_setting2": "material-setting2/model.pt",
+    "material_exemplar_nolc": "material-finetune-nolc/exemplar/model.pt",
+    "material_projection_nolc": "material-finetune-nolc/projection/model.pt",
+}
+
+
+def export_variants(runs_dir: Path, out_dir: Path, log=print) -> tuple[dict[str, Path], dict[str, str]]:
+    """Returns (stem -> ONNX path for the available variants, stem -> why for the missing ones)."""
+    found, missing = {}, {}
+    for stem, rel in VARIANT_RUNS.items():
+        checkpoint, onnx_path = runs_dir / rel, out_dir / f"{stem}.onnx"
+        if not checkpoint.exists():
+            missing[stem] = f"no checkpoint {checkpoint}"
+            continue
+        if onnx_path.exists() and onnx_path.stat().st_mtime >= checkpoint.stat().st_mtime:
+            found[stem] = onnx_path
+            continue
+        try:
+            from training.material.export import export
+        except ImportError as err:  # torch is in the train extra only
+            missing[stem] = f"cannot export {checkpoint}: {err}"
+            continue
+        log(f"exporting {checkpoint} -> {onnx_path}")
+        export(checkpoint, onnx_path)
+        found[stem] = onnx_path
+    return found, missing
