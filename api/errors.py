@@ -1,7 +1,10 @@
 """One error shape for every response: ``{"error": {"code", "message", "field"}}``.
 
 An unexpected fault is a 500 with the request id (also in the ``X-Request-ID`` header and the log line
-with the traceback); the response never carries the traceback.
+with the traceback); the response never carries the traceback. Redis away (a restart, a failover) is not
+a fault of the request: a 503 with ``Retry-After`` (``store_unavailable`` for the job store,
+``queue_unavailable`` for the broker), and the next request after Redis is back succeeds, since redis-py
+reconnects by itself.
 """
 
 from __future__ import annotations
@@ -9,9 +12,11 @@ from __future__ import annotations
 import logging
 import uuid
 
+import redis
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from kombu.exceptions import OperationalError as BrokerError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 log = logging.getLogger("tmt.api")
@@ -28,6 +33,7 @@ _HTTP_CODES = {
     422: "invalid_request",
     429: "too_many_requests",
 }
+RETRY_AFTER_S = "5"  # a Redis restart with its append-only file takes about a second
 
 
 class ApiError(Exception):
@@ -38,6 +44,18 @@ class ApiError(Exception):
 
 def not_found(what: str = "job") -> ApiError:
     return ApiError(404, "not_found", f"no such {what}")
+
+
+def unavailable(code: str, what: str, why: str | None = None) -> ApiError:
+    """A 503 for a dependency that is away for now (Redis, the storage volume); ``why`` must not name
+    internal addresses (it is for reasons like "No space left on device")."""
+    because = f" ({why})" if why else ""
+    return ApiError(
+        503,
+        code,
+        f"{what} is unavailable{because}; try again shortly",
+        headers={"Retry-After": RETRY_AFTER_S},
+    )
 
 
 def error_response(
@@ -69,6 +87,19 @@ def install(app: FastAPI) -> None:
     @app.exception_handler(ApiError)
     async def _api_error(request: Request, exc: ApiError):
         return error_response(exc.status, exc.code, exc.message, exc.field, exc.headers)
+
+    @app.exception_handler(redis.ConnectionError)
+    @app.exception_handler(redis.TimeoutError)
+    async def _store_down(request: Request, exc: redis.RedisError):
+        log.warning("job store unreachable in %s %s: %s", request.method, request.url.path, exc)
+        err = unavailable("store_unavailable", "the job store")
+        return error_response(err.status, err.code, err.message, None, err.headers)
+
+    @app.exception_handler(BrokerError)
+    async def _queue_down(request: Request, exc: BrokerError):
+        log.warning("queue unreachable in %s %s: %s", request.method, request.url.path, exc)
+        err = unavailable("queue_unavailable", "the job queue")
+        return error_response(err.status, err.code, err.message, None, err.headers)
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError):

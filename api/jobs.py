@@ -25,6 +25,8 @@ import uuid
 from dataclasses import dataclass, field
 
 import redis
+from redis.backoff import ExponentialBackoff
+from redis.retry import Retry
 
 P = "tmt:"
 STATUSES = ("queued", "running", "succeeded", "failed", "canceled")
@@ -129,9 +131,19 @@ class Job:
         )
 
 
-def connect(url: str) -> redis.Redis:
+def connect(url: str, patience_s: float = 0.0) -> redis.Redis:
+    """A client for the job store. The API's fails at once (it answers 503 and the caller retries); a
+    worker's waits up to ``patience_s`` for Redis to come back (a restart, a failover), retrying each
+    command with back-off, so a running job pauses rather than losing its record updates."""
+    extra: dict = {}
+    if patience_s > 0:
+        cap = 1.0
+        extra = {
+            "retry": Retry(ExponentialBackoff(cap=cap, base=0.05), retries=int(patience_s / cap) + 5),
+            "retry_on_error": [redis.ConnectionError, redis.TimeoutError],
+        }
     return redis.Redis.from_url(
-        url, decode_responses=True, socket_connect_timeout=2, health_check_interval=30
+        url, decode_responses=True, socket_connect_timeout=2, health_check_interval=30, **extra
     )
 
 

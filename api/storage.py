@@ -45,8 +45,12 @@ class DirectoryStorage:
         path = self._path(tenant, job_id, name)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
+        try:
+            tmp.write_bytes(data)
+            os.replace(tmp, path)
+        except OSError:  # a full volume: leave no half-written temp file behind
+            tmp.unlink(missing_ok=True)
+            raise
 
     def get(self, tenant: str, job_id: str, name: str) -> bytes | None:
         try:

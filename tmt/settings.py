@@ -64,6 +64,10 @@ class Settings(BaseSettings):
     visibility_timeout_s: int = 900
     unacked_restore_interval_s: float = 10.0
     worker_heartbeat_s: float = 10.0
+    # Transient faults in a worker (a full or read-only storage volume) are retried this many times,
+    # waiting backoff * 2**try seconds (at most 30), then the job fails (storage_unavailable).
+    task_max_retries: int = 5
+    task_retry_backoff_s: float = 1.0
     # Test hook (development only): sleep after each stage so tests can interrupt a running job.
     stage_delay_s: float = 0.0
 

@@ -65,7 +65,7 @@ def _worker(args: argparse.Namespace) -> int:
             print("(Redis is unreachable too: /readyz cannot be told)", file=sys.stderr)
         print(f"model error: {error}", file=sys.stderr)
         print("the worker refuses to start without its models", file=sys.stderr)
-        return 1
+        return 2  # like `tmt transfer` on bad input: a fault of what it was given, not of the worker
     print(f"worker: models ok ({', '.join(sorted(models))}); queue {settings.queue}", file=sys.stderr)
     from worker.celery_app import celery_app
 

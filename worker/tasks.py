@@ -26,7 +26,6 @@ from worker.celery_app import celery_app, settings, state
 
 log = logging.getLogger("tmt.worker")
 TRANSIENT = (redis.ConnectionError, redis.TimeoutError)
-MAX_RETRIES = 5
 
 
 class JobCanceled(Exception):
@@ -68,10 +67,28 @@ def _encode_previews(previews: dict) -> dict[str, bytes]:
         return {p.stem: p.read_bytes() for p in save_previews(previews, Path(tmp))}
 
 
+def _retry(task, err: Exception):
+    """Run the task again later (a transient fault), with doubling back-off."""
+    countdown = min(30.0, settings.task_retry_backoff_s * 2**task.request.retries)
+    return task.retry(exc=err, countdown=countdown, max_retries=settings.task_max_retries)
+
+
+def _storage_failed(job: Job, what: str, err: OSError) -> str:
+    """The storage volume stayed full or read-only through every retry: fail the job with its reason (the
+    record is in Redis, so it is not lost). Files are written whole or not at all (temp file, rename), and
+    a failed job's results are not served, so a result written before the fault is harmless."""
+    log.error("job %s: %s after %d tries: %s", job.id, what, settings.task_max_retries + 1, err)
+    message = f"{what} after {settings.task_max_retries + 1} tries ({err.strerror or err})"
+    _store().fail(job, "storage_unavailable", message)
+    _notify(job.id)
+    return "failed"
+
+
 @celery_app.task(name=TRANSFER_TASK, bind=True, acks_late=True, reject_on_worker_lost=True)
 def transfer(self, job_id: str) -> str:
     """Run one transfer job; returns its final status."""
     store, storage = _store(), get_storage(settings)
+    job = None
     try:
         job = store.get(job_id)
         if job is None or job.status not in OPEN:
@@ -81,9 +98,9 @@ def transfer(self, job_id: str) -> str:
         photo = storage.get(job.tenant, job.id, "input/photo")
         shape = storage.get(job.tenant, job.id, "input/shape.glb")
     except TRANSIENT + (OSError,) as err:
-        raise self.retry(
-            exc=err, countdown=min(30, 2**self.request.retries), max_retries=MAX_RETRIES
-        ) from err
+        if isinstance(err, OSError) and job is not None and self.request.retries >= settings.task_max_retries:
+            return _storage_failed(job, "the inputs could not be read from storage", err)
+        raise _retry(self, err) from err  # nothing computed yet: run the task again later
     if photo is None or shape is None:
         store.fail(job, "input_missing", "the uploaded files are no longer in storage")
         return "failed"
@@ -122,26 +139,31 @@ def transfer(self, job_id: str) -> str:
         store.fail(job, "job_timeout", f"the job ran longer than {settings.task_soft_time_limit_s} s")
         _notify(job.id)
         return "failed"
-    except TRANSIENT as err:
-        raise self.retry(
-            exc=err, countdown=min(30, 2**self.request.retries), max_retries=MAX_RETRIES
-        ) from err
+    except TRANSIENT as err:  # Redis away for longer than the worker's client waits
+        raise _retry(self, err) from err
     except Exception:
         log.exception("job %s failed", job.id)
         store.fail(job, "internal_error", f"the transfer failed inside the worker; quote job id {job.id}")
         _notify(job.id)
         return "failed"
 
-    try:
-        storage.put(job.tenant, job.id, "result.glb", result.glb)
-        storage.put(job.tenant, job.id, "report.json", json.dumps(result.report, indent=2).encode())
-        previews = _encode_previews(result.previews)
-        for name, data in previews.items():
-            storage.put(job.tenant, job.id, f"previews/{name}.png", data)
-    except OSError as err:
-        raise self.retry(
-            exc=err, countdown=min(30, 2**self.request.retries), max_retries=MAX_RETRIES
-        ) from err
+    previews = _encode_previews(result.previews)
+    files = {
+        "result.glb": result.glb,
+        "report.json": json.dumps(result.report, indent=2).encode(),
+        **{f"previews/{name}.png": data for name, data in previews.items()},
+    }
+    # Retried here rather than by re-running the task: the result is already computed.
+    for attempt in range(settings.task_max_retries + 1):
+        try:
+            for name, data in files.items():
+                storage.put(job.tenant, job.id, name, data)
+            break
+        except OSError as err:
+            if attempt == settings.task_max_retries:
+                return _storage_failed(job, "the result could not be written to storage", err)
+            log.warning("job %s: writing the result failed (%s); trying again", job.id, err)
+            time.sleep(min(30.0, settings.task_retry_backoff_s * 2**attempt))
     if not store.succeed(job, sorted(previews)):
         storage.delete_job(job.tenant, job.id)  # canceled while the files were written
         return "canceled"

@@ -14,7 +14,7 @@ from fastapi.responses import StreamingResponse
 from pydantic import ValidationError
 
 from api.deps import CeleryDep, SettingsDep, StorageDep, StoreDep, TenantDep
-from api.errors import ApiError, not_found
+from api.errors import ApiError, not_found, unavailable
 from api.jobs import TERMINAL, IdempotencyConflict, Job, JobLimitError
 from api.queue import TRANSFER_TASK
 from api.schemas import ErrorBody, TransferCreate, TransferPublic, TransfersPublic
@@ -23,7 +23,7 @@ from api.webhook import CallbackURLError, check_callback_url
 
 log = logging.getLogger("tmt.api")
 router = APIRouter(prefix="/transfer", tags=["transfer"])
-ERRORS = {s: {"model": ErrorBody} for s in (400, 401, 404, 409, 413, 415, 422, 429)}
+ERRORS = {s: {"model": ErrorBody} for s in (400, 401, 404, 409, 413, 415, 422, 429, 503)}
 SSE_POLL_S = 0.25
 SSE_KEEPALIVE_S = 15.0
 
@@ -49,6 +49,15 @@ def _parse_options(raw: str | None, settings) -> TransferCreate:
         except CallbackURLError as err:
             raise ApiError(422, "callback_url_not_allowed", str(err), "options.callback_url") from None
     return options
+
+
+def _withdraw(store, storage, job: Job) -> None:
+    """Undo a submission that could not be stored or queued: no record, no files, no open-job slot, so no
+    queued job waits for inputs or a message that do not exist (and its Idempotency-Key is free again)."""
+    try:
+        store.delete(job)
+    finally:
+        storage.delete_job(job.tenant, job.id)
 
 
 @router.post(
@@ -116,10 +125,15 @@ def submit_transfer(
         try:
             storage.put(tenant.name, job.id, "input/photo", photo_bytes)
             storage.put(tenant.name, job.id, "input/shape.glb", shape_bytes)
+        except OSError as err:
+            _withdraw(store, storage, job)
+            log.warning("storage not writable, job %s withdrawn: %s", job.id, err)
+            raise unavailable("storage_unavailable", "the artifact storage", err.strerror) from None
+        try:
             celery.send_task(TRANSFER_TASK, args=[job.id], task_id=job.id)
         except Exception:
-            store.fail(job, "internal_error", "the job could not be stored or queued")
-            raise
+            _withdraw(store, storage, job)
+            raise  # the handlers answer 503 queue_unavailable for the broker, 500 for anything else
         log.info("job %s queued for tenant %s", job.id, tenant.name)
     else:
         response.headers["Idempotent-Replayed"] = "true"

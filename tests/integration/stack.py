@@ -54,9 +54,22 @@ def models_dir() -> str:
 
 
 class RedisServer:
-    def __init__(self, directory: Path) -> None:
+    """redis-server on loopback in ``directory``. ``aof``: the append-only file, fsynced on every write
+    (``--appendonly yes --appendfsync always``), so a restart on the same port and directory loses nothing."""
+
+    def __init__(self, directory: Path, aof: bool = False) -> None:
         self.port = free_port()
         self.directory = directory
+        self.aof = aof
+        self.url = f"redis://127.0.0.1:{self.port}/0"
+        self.client = redis.Redis.from_url(self.url, decode_responses=True)
+        self.proc: subprocess.Popen | None = None
+        self.start()
+
+    def start(self) -> None:
+        persistence = (
+            ["--appendonly", "yes", "--appendfsync", "always"] if self.aof else ["--appendonly", "no"]
+        )
         self.proc = subprocess.Popen(
             [
                 "redis-server",
@@ -65,42 +78,50 @@ class RedisServer:
                 "--bind",
                 "127.0.0.1",
                 "--dir",
-                str(directory),
+                str(self.directory),
                 "--save",
                 "",
-                "--appendonly",
-                "no",
+                *persistence,
                 "--logfile",
-                str(directory / "redis.log"),
+                str(self.directory / "redis.log"),
             ],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
-        self.url = f"redis://127.0.0.1:{self.port}/0"
-        self.client = redis.Redis.from_url(self.url, decode_responses=True)
 
         def up():
             try:
                 return self.client.ping()
             except redis.ConnectionError:
                 return False
+            except redis.ResponseError:  # "LOADING": still reading the append-only file
+                return False
 
         wait_for(up, 10, "redis-server", proc=self.proc)
 
-    def stop(self) -> None:
-        self.proc.terminate()
+    def stop(self, kill: bool = False) -> None:
+        """SIGTERM (a clean shutdown) or, with ``kill``, SIGKILL (a crash)."""
+        if kill:
+            self.proc.kill()
+        else:
+            self.proc.terminate()
         try:
             self.proc.wait(5)
         except subprocess.TimeoutExpired:
             self.proc.kill()
+            self.proc.wait(5)
+        self.client.connection_pool.disconnect()
 
 
 class Stack:
-    """redis-server + worker + API. ``env`` holds the settings both halves get."""
+    """redis-server + worker + API. ``env`` holds the settings both halves get; ``settings`` overrides
+    them (a dedicated stack for a fault test), ``aof`` turns on Redis's append-only file."""
 
-    def __init__(self, root: Path) -> None:
+    def __init__(
+        self, root: Path, *, aof: bool = False, settings: dict[str, str] | None = None, worker: bool = True
+    ) -> None:
         self.root = root
-        self.redis = RedisServer(root)
+        self.redis = RedisServer(root, aof=aof)
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.env = {
@@ -129,11 +150,31 @@ class Stack:
             "TMT_VISIBILITY_TIMEOUT_S": "12",
             "TMT_UNACKED_RESTORE_INTERVAL_S": "1",
             "TMT_WORKER_HEARTBEAT_S": "1",
+            "TMT_TASK_MAX_RETRIES": "2",
+            "TMT_TASK_RETRY_BACKOFF_S": "0.2",
+            **(settings or {}),
         }
         self.env.pop("TMT_DEBUG", None)
         self.worker: subprocess.Popen | None = None
         self.workers_started = 0
-        self.api_log = root / "api.log"
+        self.apis_started = 0
+        self.api: subprocess.Popen | None = None
+        self.start_api()
+        if worker:
+            self.start_worker()
+
+    # -- the API
+    def healthy(self) -> bool:
+        try:
+            return httpx.get(f"{self.url}/healthz", timeout=1).status_code == 200
+        except httpx.HTTPError:
+            return False
+
+    def start_api(self) -> subprocess.Popen:
+        """``tmt serve`` on the stack's port (the same port after a restart, so clients keep their URL)."""
+        assert self.api is None or self.api.poll() is not None, "one API at a time"
+        self.apis_started += 1
+        self.api_log = self.root / f"api{self.apis_started}.log"
         self.api = subprocess.Popen(
             [*TMT, "serve", "--host", "127.0.0.1", "--port", str(self.port), "--log-level", "warning"],
             env=self.env,
@@ -142,15 +183,17 @@ class Stack:
             stderr=subprocess.STDOUT,
             start_new_session=True,
         )
+        wait_for(self.healthy, 30, "tmt serve", proc=self.api, log=self.api_log)
+        return self.api
 
-        def healthy():
+    def stop_api(self, kill: bool = False) -> None:
+        if self.api is not None and self.api.poll() is None:
+            os.killpg(self.api.pid, signal.SIGKILL if kill else signal.SIGTERM)
             try:
-                return httpx.get(f"{self.url}/healthz", timeout=1).status_code == 200
-            except httpx.HTTPError:
-                return False
-
-        wait_for(healthy, 30, "tmt serve", proc=self.api, log=self.api_log)
-        self.start_worker()
+                self.api.wait(10)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.api.pid, signal.SIGKILL)
+                self.api.wait(5)
 
     # -- the worker
     def heartbeats(self) -> list[dict]:
@@ -211,18 +254,25 @@ class Stack:
                 os.killpg(self.worker.pid, signal.SIGKILL)
                 self.worker.wait(5)
 
+    def heal(self) -> None:
+        """Bring back whatever a fault test took away (Redis, the API, the worker), so later tests find a
+        healthy stack even when the fault test failed half-way."""
+        if self.redis.proc.poll() is not None:
+            self.redis.start()
+        if self.api is None or self.api.poll() is not None:
+            self.start_api()
+        if self.worker is None or self.worker.poll() is not None:
+            for key in self.redis.client.keys("tmt:worker:*"):  # a stopped worker's last beat
+                self.redis.client.delete(key)
+            self.start_worker()
+
     # -- HTTP helpers
     def client(self, key: str = "key-a") -> httpx.Client:
         return httpx.Client(base_url=self.url, headers={"Authorization": f"Bearer {key}"}, timeout=30)
 
     def stop(self) -> None:
         self.stop_worker()
-        if self.api.poll() is None:
-            os.killpg(self.api.pid, signal.SIGTERM)
-            try:
-                self.api.wait(10)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.api.pid, signal.SIGKILL)
+        self.stop_api()
         self.redis.stop()
 
 
@@ -234,7 +284,8 @@ def shared_stack(request) -> Stack:
     global _shared
     if _shared is None:
         root = Path(tempfile.mkdtemp(prefix="tmt-stack-"))
-        _shared = Stack(root)
+        # The append-only file on, so the Redis fault tests can restart the shared Redis and lose nothing.
+        _shared = Stack(root, aof=True)
 
         def stop():
             global _shared
