@@ -8,7 +8,7 @@ PY := $(VENV)/bin/python
 export PYOPENGL_PLATFORM := egl
 export TMT_CACHE_DIR ?= $(CURDIR)/.cache/tmt
 
-.PHONY: help setup setup-train demo test lint bench clean
+.PHONY: help setup setup-train demo test lint bench eval eval-quick clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  %-12s %s\n", $$1, $$2}'
@@ -46,6 +46,12 @@ bench: setup-train  ## every benchmark: shapes/s, renders/s, UV, per-model laten
 	$(VENV)/bin/tmt bench models
 	$(VENV)/bin/tmt bench transfer
 
+eval: setup-train  ## the paper's evaluation on the held-out benchmark -> docs/results.md, docs/results.json (~15 min)
+	$(VENV)/bin/tmt eval
+
+eval-quick: setup-train  ## the same on 2 pairs per category and group (a few minutes), -> out/eval-quick/
+	$(VENV)/bin/tmt eval --quick
+
 clean:  ## remove build outputs and caches (not the venv)
 	rm -rf out .cache .pytest_cache
 
@@ -76,5 +82,14 @@ models-material-finetune: models-material data/pairs-chair/split.json data/pairs
 	$(TMT) export material --checkpoint runs/material-finetune/exemplar/model.pt --out models/material_exemplar.onnx
 	$(TMT) export material --checkpoint runs/material-finetune/projection/model.pt --out models/material_projection.onnx
 
-models: models-pose models-material models-translation-chair models-translation-table models-translation-bed models-material-finetune  ## retrain every model
+models-segmentation-%: setup-train data/%/split.json  ## retrain and export one category's PhotoShape+ baseline segmentation network
+	$(TMT) train segmentation --data data/$* --out runs/segmentation-$* --steps 500 --threads 1
+	$(TMT) export segmentation --checkpoint runs/segmentation-$*/model.pt --out models/segmentation_$*.onnx
+
+models-material-ablation: setup-train $(WORLD) data/pairs-chair/split.json data/pairs-table/split.json data/pairs-bed/split.json  ## the ablation networks tmt eval compares (Settings 1, 2; fine-tuning without L_c), kept in runs/
+	$(TMT) train material --setting 1 --data data/chair data/table data/bed --out runs/material-setting1 --preset cpu --threads 1 --steps 1500
+	$(TMT) train material --setting 2 --data data/chair data/table data/bed --out runs/material-setting2 --preset cpu --threads 1 --steps 1500
+	$(TMT) train material-finetune --no-consistency --data data/pairs-chair data/pairs-table data/pairs-bed --out runs/material-finetune-nolc --steps 600 --threads 1
+
+models: models-pose models-material models-translation-chair models-translation-table models-translation-bed models-material-finetune models-segmentation-chair models-segmentation-table models-segmentation-bed  ## retrain every model
 	$(PY) -m training.cards models
