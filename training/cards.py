@@ -15,6 +15,9 @@ RETRAIN = {
     "translation_chair": "make models-translation-chair",
     "translation_table": "make models-translation-table",
     "translation_bed": "make models-translation-bed",
+    "segmentation_chair": "make models-segmentation-chair",
+    "segmentation_table": "make models-segmentation-table",
+    "segmentation_bed": "make models-segmentation-bed",
 }
 
 WHAT = {
@@ -43,37 +46,67 @@ WHAT = {
         "projection's layout and the projection's labels into the photo's, and a U-Net generator that refines the "
         "warped colour into Ô_c."
     ),
+    "segmentation": (
+        "The PhotoShape+ baseline's photo segmentation for one category (paper section 5, where DeepLabv3+ plays "
+        "this part): a three-level U-Net on the object-framed photo cut out over white, per-pixel logits over the "
+        "category's labels. Only `tmt eval` uses it, to compare against; the pipeline never does."
+    ),
 }
 
 SIMPLIFICATIONS = {
     "pose": [
-        "128 px input and a 1.3 M-parameter network instead of DISN's VGG at 224 px; trained 2,000 steps of batch 32 "
-        "on 5,130 renders of our generated furniture (the paper: real photos with annotated poses).",
-        "Distance is not estimated: every crop is object-centred, so the pipeline frames the shape from the "
-        "predicted field of view instead (the fov head is about chance, 6 degrees median error).",
+        (
+            "128 px input and a 1.3 M-parameter network instead of DISN's VGG at 224 px; trained 2,000 steps of batch 32 "
+            "on 5,130 renders of our generated furniture (the paper: real photos with annotated poses)."
+        ),
+        (
+            "Distance is not estimated: every crop is object-centred, so the pipeline frames the shape from the "
+            "predicted field of view instead (the fov head is about chance, 6 degrees median error)."
+        ),
     ],
     "material": [
-        "A ResNet-18-like network (3.2 M parameters) at 128 px instead of ResNet-34 at 224 px pretrained on "
-        "ImageNet; no pretrained weights exist here, so it learns from scratch.",
-        "1,500 steps of batch 48 (about 3 epochs of 26k part crops) instead of the paper's 220 epochs: the "
-        "largest gap to the paper, and the first thing a GPU run (`--preset gpu`) would close.",
-        "L_dis is computed on D divided by its mean off-diagonal distance, so alpha5 = 10 does not swamp the "
-        "cross-entropies (raw D averages about 35 Lab units).",
+        (
+            "A ResNet-18-like network (3.2 M parameters) at 128 px instead of ResNet-34 at 224 px pretrained on "
+            "ImageNet; no pretrained weights exist here, so it learns from scratch."
+        ),
+        (
+            "1,500 steps of batch 48 (about 3 epochs of 26k part crops) instead of the paper's 220 epochs: the "
+            "largest gap to the paper, and the first thing a GPU run (`--preset gpu`) would close."
+        ),
+        (
+            "L_dis is computed on D divided by its mean off-diagonal distance, so alpha5 = 10 does not swamp the "
+            "cross-entropies (raw D averages about 35 Lab units)."
+        ),
     ],
     "finetune": [
-        "600 steps of batch 4 pairs over the chair, table and bed pairs (the translation networks' own training "
-        "pairs; a separate fine-tuning split would be cleaner); no augmentation; L_c weight 1 (the paper gives none).",
-        "Ground truth for the projection pair's unmatched labels is the material the pair's data recorded (same "
-        "group, else the target's own), where the paper takes the library material nearest the prediction.",
+        (
+            "600 steps of batch 4 pairs over the chair, table and bed pairs (the translation networks' own training "
+            "pairs; a separate fine-tuning split would be cleaner); no augmentation; L_c weight 1 (the paper gives none)."
+        ),
+        (
+            "Ground truth for the projection pair's unmatched labels is the material the pair's data recorded (same "
+            "group, else the target's own), where the paper takes the library material nearest the prediction."
+        ),
     ],
     "translation": [
-        "128 px input with 32 x 32 features (a 1,024 x 1,024 correlation, about 10 ms for both warps in "
-        "onnxruntime) instead of 256 px with 64 x 64 (4,096 x 4,096, about 30 ms for one warp here); legs and slats "
-        "thinner than 4 px at 128 px blur in the warp.",
-        "No VGG exists here: the feature loss uses a frozen random convolution stack (see the sidecar's "
-        "feature_loss_network) and the rendered ground truth Ô_c supervises the output directly; no adversarial "
-        "term and no context loss.",
+        (
+            "128 px input with 32 x 32 features (a 1,024 x 1,024 correlation, about 10 ms for both warps in "
+            "onnxruntime) instead of 256 px with 64 x 64 (4,096 x 4,096, about 30 ms for one warp here); legs and slats "
+            "thinner than 4 px at 128 px blur in the warp."
+        ),
+        (
+            "No VGG exists here: the feature loss uses a frozen random convolution stack (see the sidecar's "
+            "feature_loss_network) and the rendered ground truth Ô_c supervises the output directly; no adversarial "
+            "term and no context loss."
+        ),
         "900 steps of batch 4 on a few hundred generated pairs per category.",
+    ],
+    "segmentation": [
+        (
+            "A 0.2 M-parameter U-Net at 96 px trained from scratch for 500 steps of batch 16 (about 3 epochs of the "
+            "category's renders) instead of DeepLabv3+ with an ImageNet backbone: a weaker baseline than the paper's, "
+            "so the comparison flatters our method by an unknown amount; thin parts (legs, slats) suffer most at 96 px."
+        ),
     ],
 }
 
@@ -95,7 +128,8 @@ def _flatten(metrics: dict, prefix: str = "") -> list[tuple[str, object]]:
 
 
 def card(name: str, sidecar: dict) -> str:
-    kind = "translation" if name.startswith("translation") else ("finetune" if name.startswith("material_") else name)
+    kind = next((k for k in ("translation", "segmentation") if name.startswith(k)), None)
+    kind = kind or ("finetune" if name.startswith("material_") else name)
     training = sidecar.get("training", {})
     seconds = training.get("train_seconds") or training.get("train_s") or training.get("wall_seconds")
     lines = [
@@ -103,11 +137,15 @@ def card(name: str, sidecar: dict) -> str:
         "",
         WHAT[kind],
         "",
-        f"- File: `models/{sidecar['onnx']}` (ONNX opset {sidecar.get('opset')}, dynamic batch axis), sidecar "
-        f"`models/{name}.json` (input size {sidecar['input_size']}, normalisation, vocabularies, metrics).",
+        (
+            f"- File: `models/{sidecar['onnx']}` (ONNX opset {sidecar.get('opset')}, dynamic batch axis), sidecar "
+            f"`models/{name}.json` (input size {sidecar['input_size']}, normalisation, vocabularies, metrics)."
+        ),
         f"- Retrain from scratch: `{RETRAIN[name]}` (the Makefile lists the data and training commands).",
-        f"- Training time on this machine (2 CPU cores): {_fmt(seconds / 60.0) if seconds else 'see sidecar'} minutes"
-        f" for {training.get('steps')} steps.",
+        (
+            f"- Training time on this machine (2 CPU cores): {_fmt(seconds / 60.0) if seconds else 'see sidecar'} minutes"
+            f" for {training.get('steps')} steps."
+        ),
         f"- Parity onnxruntime vs torch at export: {json.dumps(sidecar.get('parity'))[:300]}",
         "",
         "## Held-out metrics",

@@ -48,6 +48,7 @@ def export(checkpoint: str | Path, out: str | Path, data_dir: str | Path | None 
     with torch.no_grad():
         np.savez_compressed(golden_out, **{OUTPUT_NAMES[0]: model(torch.from_numpy(inputs)).numpy()})
     metrics_path = Path(checkpoint).with_name("metrics.json")
+    summary = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
     sidecar = {
         "format": 1,
         "model": "segmentation",
@@ -66,8 +67,14 @@ def export(checkpoint: str | Path, out: str | Path, data_dir: str | Path | None 
         },
         "labels": {"count": model.config.n_classes, "background": 0},
         "model_config": ckpt["model_config"],
-        "training": {"config": ckpt["config"], "data": str(data_dir)},
-        "metrics": json.loads(metrics_path.read_text()) if metrics_path.exists() else None,
+        "training": {
+            "config": ckpt["config"],
+            "data": str(data_dir),
+            "steps": summary.get("steps"),
+            "train_seconds": summary.get("wall_s"),
+            "train_views": summary.get("train_views"),
+        },
+        "metrics": summary.get("test_metrics"),
         "parity": {**report, "inputs": source},
         "golden": {"input": golden_in.name, "output": golden_out.name},
     }
