@@ -172,6 +172,10 @@ def _row_id(row: dict, index: int) -> str:
     return f"row{index:05d}"
 
 
+class _Interrupted(Exception):
+    """The batch was interrupted while a row waited for its job."""
+
+
 def run_batch(
     manifest: Path, client: ApiClient, out: Path, concurrency: int = 4, poll_s: float = 1.0
 ) -> dict:
@@ -179,21 +183,30 @@ def run_batch(
 
     The manifest is CSV with a header: ``photo,shape`` and optional ``id``, ``category``, ``seed``; relative
     paths are relative to the manifest. Each row's submission carries an Idempotency-Key made from its
-    files and options, so an interrupted batch re-attaches to the jobs it had submitted.
+    files and options, so an interrupted batch re-attaches to the jobs it had submitted. Ctrl-C (SIGINT)
+    stops it at once: rows in flight stop waiting (their jobs run on), the summary counts them as
+    ``interrupted``, and the same command resumes.
     """
     with manifest.open(newline="") as fh:
         rows = list(csv.DictReader(fh))
     out.mkdir(parents=True, exist_ok=True)
     base = manifest.parent
     lock = threading.Lock()
-    summary = {"rows": len(rows), "succeeded": 0, "skipped": 0, "failed": 0, "failures": []}
+    summary = {"rows": len(rows), "succeeded": 0, "skipped": 0, "failed": 0, "interrupted": 0, "failures": []}
     done_count = [0]
+    stop = threading.Event()  # Ctrl-C: rows in flight stop waiting, the rest are not started
+
+    def check_stop(_job: dict) -> None:
+        if stop.is_set():
+            raise _Interrupted
 
     def one(index: int, row: dict) -> tuple[str, str, str]:
         rid = _row_id(row, index)
         target = out / rid
         if (target / "result.glb").is_file():
             return rid, "skipped", ""
+        if stop.is_set():
+            return rid, "interrupted", ""
         photo, shape = base / row["photo"].strip(), base / row["shape"].strip()
         options = {}
         if (row.get("category") or "").strip():
@@ -206,10 +219,15 @@ def run_batch(
             ).hexdigest()[:32]
         except OSError as err:
             return rid, "failed", f"cannot read the inputs: {err}"
+        unavailable = 0
         while True:
             response = client.submit(photo, shape, options, idempotency_key=f"batch-{digest}")
-            if response.status_code == 429:  # the tenant's open-jobs limit: wait for a slot
-                time.sleep(float(response.headers.get("Retry-After", 5)))
+            # 429: the tenant's open-jobs limit, wait for a slot; 503: Redis or storage away for a moment
+            # (a dozen tries, about a minute, then the row fails with the API's reason)
+            unavailable += response.status_code == 503
+            if response.status_code == 429 or (response.status_code == 503 and unavailable <= 12):
+                if stop.wait(float(response.headers.get("Retry-After", 5))):
+                    return rid, "interrupted", ""
                 continue
             break
         if (
@@ -222,29 +240,54 @@ def run_batch(
             )
         if response.status_code != 202:
             return rid, "failed", _error_text(response)
-        job = client.wait(response.json()["id"], poll_s=poll_s)
+        try:
+            job = client.wait(response.json()["id"], on_progress=check_stop, poll_s=poll_s)
+        except _Interrupted:  # the job runs on; a re-run re-attaches to it by its Idempotency-Key
+            return rid, "interrupted", ""
         if job["status"] != "succeeded":
             err = job.get("error") or {}
             return rid, "failed", f"{err.get('message', job['status'])} [{err.get('code', job['status'])}]"
         download_results(client, job, target / "result.glb", target / "report.json", None)
         return rid, "succeeded", ""
 
-    with ThreadPoolExecutor(max_workers=concurrency) as pool:
-        futures = [pool.submit(one, i, row) for i, row in enumerate(rows, start=1)]
-        for future in as_completed(futures):
-            try:
-                rid, status, why = future.result()
-            except Exception as err:  # noqa: BLE001  (a fault on one row must not stop the batch)
-                rid, status, why = "?", "failed", f"{type(err).__name__}: {err}"
-            with lock:
-                summary[status] += 1
-                done_count[0] += 1
-                if why:
-                    summary["failures"].append({"id": rid, "reason": why})
+    def record(rid: str, status: str, why: str) -> None:
+        with lock:
+            summary[status] += 1
+            done_count[0] += 1
+            if why:
+                summary["failures"].append({"id": rid, "reason": why})
+            if status != "interrupted":
                 print(
                     f"[{done_count[0]}/{len(rows)}] {rid}: {status}{(' - ' + why) if why else ''}",
                     file=sys.stderr,
                 )
+
+    def settle(future) -> None:
+        try:
+            record(*future.result())
+        except Exception as err:  # noqa: BLE001  (a fault on one row must not stop the batch)
+            record("?", "failed", f"{type(err).__name__}: {err}")
+
+    pool = ThreadPoolExecutor(max_workers=concurrency)
+    futures = [pool.submit(one, i, row) for i, row in enumerate(rows, start=1)]
+    pending = set(futures)
+    try:
+        for future in as_completed(futures):
+            pending.discard(future)
+            settle(future)
+    except KeyboardInterrupt:
+        stop.set()
+        pool.shutdown(wait=True, cancel_futures=True)
+        for future in pending:
+            if future.cancelled():
+                summary["interrupted"] += 1
+            else:
+                settle(future)
+        print(
+            f"interrupted: re-run the same command to resume ({summary['interrupted']} rows left)",
+            file=sys.stderr,
+        )
+    pool.shutdown(wait=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
 
@@ -255,6 +298,8 @@ def _batch(args: argparse.Namespace) -> int:
         f"{summary['rows']} rows: {summary['succeeded']} succeeded, {summary['skipped']} skipped (done before), "
         f"{summary['failed']} failed; summary in {args.out / 'summary.json'}"
     )
+    if summary["interrupted"]:
+        return 130  # as a shell reports Ctrl-C
     return 0 if summary["failed"] == 0 else 1
 
 

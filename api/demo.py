@@ -42,7 +42,8 @@ def _wait(check, timeout: float, what: str, proc: subprocess.Popen, log: Path) -
     raise TimeoutError(f"{what} did not start within {timeout:.0f} s:\n{log.read_text()[-2000:]}")
 
 
-def _stop(proc: subprocess.Popen) -> None:
+def stop_process(proc: subprocess.Popen) -> None:
+    """SIGTERM the process group, SIGKILL after 15 s."""
     if proc.poll() is None:
         os.killpg(proc.pid, signal.SIGTERM)
         try:
@@ -159,7 +160,7 @@ def run_service_demo(out: Path, keep_logs: bool = False) -> int:
         return 0
     finally:
         for proc in reversed(procs):
-            _stop(proc)
+            stop_process(proc)
         print("demo: stopped redis-server, the worker and the API", file=sys.stderr)
         if keep_logs:
             print(f"demo: logs in {work}", file=sys.stderr)

@@ -1,0 +1,222 @@
+"""The service on loopback for the service benchmarks (``tmt bench load|faults|batch``): redis-server, any
+number of ``tmt worker`` processes and ``tmt serve``, started with the commands the compose file runs,
+plus what the benchmarks need to measure and break them (pool pids, process-tree memory, kills).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+SAMPLES = REPO / "samples"
+TMT = [sys.executable, "-m", "tmt.cli"]
+KEY, TENANT = "bench-key", "bench"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_until(check, timeout: float, what: str, interval: float = 0.05):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = check()
+        if value:
+            return value
+        time.sleep(interval)
+    raise TimeoutError(f"{what}: not after {timeout:.0f} s")
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        tasks = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return []
+    kids: list[int] = []
+    for tid in tasks:
+        try:
+            kids += [int(k) for k in Path(f"/proc/{pid}/task/{tid}/children").read_text().split()]
+        except OSError:
+            continue
+    return kids
+
+
+def tree_rss_mb(pid: int) -> float:
+    """Resident memory of a process and all its descendants, in MB (from /proc)."""
+    total_kb, todo = 0, [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            for line in Path(f"/proc/{p}/status").read_text().splitlines():
+                if line.startswith("VmRSS:"):
+                    total_kb += int(line.split()[1])
+                    break
+        except OSError:
+            continue
+        todo += _children(p)
+    return total_kb / 1024.0
+
+
+class LocalService:
+    """``settings``: extra ``TMT_*`` variables; ``aof``: Redis's append-only file, fsynced every write."""
+
+    def __init__(self, work: Path, settings: dict[str, str] | None = None, aof: bool = True) -> None:
+        import httpx
+        import redis
+
+        if not shutil.which("redis-server"):
+            raise RuntimeError("redis-server is not installed (make setup installs it)")
+        self.work = Path(work)
+        self.work.mkdir(parents=True, exist_ok=True)
+        self.redis_port, self.port = free_port(), free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.aof = aof
+        self.env = {
+            **os.environ,
+            "PYOPENGL_PLATFORM": os.environ.get("PYOPENGL_PLATFORM", "egl"),
+            "TMT_REDIS_URL": f"redis://127.0.0.1:{self.redis_port}/0",
+            "TMT_STORAGE_DIR": str(self.work / "artifacts"),
+            "TMT_API_KEYS": json.dumps({KEY: TENANT}),
+            "TMT_MAX_OPEN_JOBS": "100000",
+            # One thread per worker process: the benchmark's processes share the cores, oversubscription
+            # only adds context switches.
+            "TMT_ORT_THREADS": "1",
+            "LP_NUM_THREADS": "1",
+            "OMP_NUM_THREADS": "1",
+            **(settings or {}),
+        }
+        self.redis = redis.Redis(port=self.redis_port, decode_responses=True)
+        self._httpx = httpx
+        self.redis_proc: subprocess.Popen | None = None
+        self.api: subprocess.Popen | None = None
+        self.workers: list[subprocess.Popen] = []
+        self._logs = 0
+        self.start_redis()
+
+    def _spawn(self, name: str, argv: list[str], nice: int = 0) -> subprocess.Popen:
+        self._logs += 1
+        log = (self.work / f"{name}{self._logs}.log").open("wb")
+        return subprocess.Popen(
+            ["nice", "-n", str(nice), *argv] if nice else argv,
+            env=self.env,
+            cwd=REPO,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+
+    # -- Redis
+    def start_redis(self) -> None:
+        persistence = (
+            ["--appendonly", "yes", "--appendfsync", "always"] if self.aof else ["--appendonly", "no"]
+        )
+        argv = [
+            "redis-server",
+            "--port",
+            str(self.redis_port),
+            "--bind",
+            "127.0.0.1",
+            "--dir",
+            str(self.work),
+        ]
+        self.redis_proc = self._spawn("redis", [*argv, "--save", "", *persistence])
+
+        def up() -> bool:
+            try:
+                return bool(self.redis.ping())
+            except Exception:  # noqa: BLE001  (refused, or still loading the append-only file)
+                return False
+
+        wait_until(up, 15, "redis-server")
+
+    # -- the API
+    def start_api(self, processes: int = 1) -> None:
+        argv = [*TMT, "serve", "--host", "127.0.0.1", "--port", str(self.port), "--log-level", "warning"]
+        self.api = self._spawn("api", [*argv, "--workers", str(processes)])
+
+        def up() -> bool:
+            try:
+                return self._httpx.get(f"{self.url}/healthz", timeout=1).status_code == 200
+            except self._httpx.HTTPError:
+                return False
+
+        wait_until(up, 60, "tmt serve")
+
+    # -- workers
+    def heartbeats(self) -> list[dict]:
+        keys = self.redis.keys("tmt:worker:*")
+        return [json.loads(v) for v in self.redis.mget(keys) if v] if keys else []
+
+    def start_worker(self, concurrency: int = 1, nice: int = 0) -> subprocess.Popen:
+        """A ``tmt worker``; returns once each of its pool processes has its models loaded."""
+        before = {h["pid"] for h in self.heartbeats()}
+        name = f"w{len(self.workers) + 1}@bench"
+        argv = [
+            *TMT,
+            "worker",
+            "--concurrency",
+            str(concurrency),
+            "--hostname",
+            name,
+            "--loglevel",
+            "WARNING",
+        ]
+        proc = self._spawn("worker", argv, nice)
+        self.workers.append(proc)
+        wait_until(
+            lambda: (
+                len({h["pid"] for h in self.heartbeats()} - before) >= concurrency or proc.poll() is not None
+            ),
+            120,
+            "tmt worker",
+        )
+        if proc.poll() is not None:
+            raise RuntimeError(f"tmt worker exited with {proc.returncode} (logs in {self.work})")
+        return proc
+
+    def pool_pids(self, worker: subprocess.Popen) -> list[int]:
+        return [p for p in _children(worker.pid) if os.path.exists(f"/proc/{p}")]
+
+    def kill_worker(self, worker: subprocess.Popen) -> None:
+        """SIGKILL a worker's main process and its pool, as an OOM kill or a lost machine would."""
+        os.killpg(worker.pid, signal.SIGKILL)
+        worker.wait(10)
+        self.workers.remove(worker)
+        for key in self.redis.keys("tmt:worker:*"):  # its heartbeats would linger until their TTL
+            self.redis.delete(key)
+
+    def workers_rss_mb(self) -> float:
+        return sum(tree_rss_mb(w.pid) for w in self.workers if w.poll() is None)
+
+    # -- the end
+    def stop(self) -> None:
+        from api.demo import stop_process
+
+        for proc in [*self.workers, self.api, self.redis_proc]:
+            if proc is not None:
+                stop_process(proc)
+        self.workers.clear()
+
+
+def cpu_context() -> dict:
+    """The machine and how busy it was: the benchmarks share 2 cores with whatever else runs."""
+    load1, load5, _ = os.getloadavg()
+    return {"cpus": os.cpu_count(), "loadavg_1m": round(load1, 2), "loadavg_5m": round(load5, 2)}
+
+
+def percentile_ms(samples: list[float], q: float) -> float | None:
+    if not samples:
+        return None
+    ordered = sorted(samples)
+    k = min(len(ordered) - 1, max(0, round(q / 100 * (len(ordered) - 1))))
+    return round(ordered[k] * 1000.0, 1)
