@@ -15,6 +15,7 @@ from services.models import MODELS_DIR, load_model
 from training.pose.angles import decode
 
 TRANSLATIONS = ["translation_chair", "translation_table", "translation_bed"]
+SEGMENTATIONS = ["segmentation_chair", "segmentation_table", "segmentation_bed"]
 
 
 def _golden(name: str):
@@ -60,7 +61,21 @@ def test_translation_golden(name):
     assert (labels == expected["translated_labels"]).mean() > 0.995  # ties may flip a stray pixel
 
 
-@pytest.mark.parametrize("name", ["pose", "material", "material_exemplar", "material_projection", *TRANSLATIONS])
+@pytest.mark.parametrize("name", SEGMENTATIONS)
+def test_segmentation_golden(name):
+    model, sidecar, x, expected = _golden(name)
+    logits = model.run(image=x)["label_logits"]
+    tol, stride = sidecar["golden"], sidecar["golden"]["logits_stride"]
+    np.testing.assert_allclose(
+        logits[:, :, ::stride, ::stride], expected["logits_sampled"], atol=tol["atol"], rtol=tol["rtol"]
+    )
+    assert (logits.argmax(axis=1) == expected["labels"]).mean() > 0.995  # ties may flip a stray pixel
+    assert logits.shape[1] == sidecar["labels"]["count"]
+
+
+@pytest.mark.parametrize(
+    "name", ["pose", "material", "material_exemplar", "material_projection", *TRANSLATIONS, *SEGMENTATIONS]
+)
 def test_sidecar_says_what_inference_needs(name):
     sidecar = json.loads((MODELS_DIR / f"{name}.json").read_text())
     assert sidecar["input_size"] > 0

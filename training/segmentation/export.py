@@ -18,6 +18,7 @@ INPUT_NAME = "image"
 OUTPUT_NAMES = ("label_logits",)
 PARITY_ATOL = 1e-3
 PARITY_RTOL = 1e-3
+GOLDEN_STRIDE = 8
 
 
 def export(checkpoint: str | Path, out: str | Path, data_dir: str | Path | None = None) -> dict:
@@ -43,10 +44,17 @@ def export(checkpoint: str | Path, out: str | Path, data_dir: str | Path | None 
         atol=PARITY_ATOL,
         rtol=PARITY_RTOL,
     )
+    # Golden files kept small (the 60 MB budget): one input, its label map and the logits on every
+    # GOLDEN_STRIDE-th pixel (full logits would be 2 MB per model).
     golden_in, golden_out = golden_paths(out)
-    np.save(golden_in, inputs)
+    np.save(golden_in, inputs[:1])
     with torch.no_grad():
-        np.savez_compressed(golden_out, **{OUTPUT_NAMES[0]: model(torch.from_numpy(inputs)).numpy()})
+        logits = model(torch.from_numpy(inputs[:1])).numpy()
+    np.savez_compressed(
+        golden_out,
+        labels=logits.argmax(axis=1).astype(np.uint8),
+        logits_sampled=logits[:, :, ::GOLDEN_STRIDE, ::GOLDEN_STRIDE],
+    )
     metrics_path = Path(checkpoint).with_name("metrics.json")
     summary = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
     sidecar = {
@@ -76,7 +84,13 @@ def export(checkpoint: str | Path, out: str | Path, data_dir: str | Path | None 
         },
         "metrics": summary.get("test_metrics"),
         "parity": {**report, "inputs": source},
-        "golden": {"input": golden_in.name, "output": golden_out.name},
+        "golden": {
+            "input": golden_in.name,
+            "output": golden_out.name,
+            "logits_stride": GOLDEN_STRIDE,
+            "atol": PARITY_ATOL,
+            "rtol": PARITY_RTOL,
+        },
     }
     write_json(sidecar_path(out), sidecar)
     return sidecar

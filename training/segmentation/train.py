@@ -69,7 +69,11 @@ def evaluate(model: SegNet, data: SegmentationSet, n_classes: int, batch: int = 
     return metrics
 
 
-def train(config: TrainConfig, data_dir: str | Path, out_dir: str | Path, log=None) -> dict:
+def train(
+    config: TrainConfig, data_dir: str | Path, out_dir: str | Path, log=None, stop_at: int | None = None
+) -> dict | None:
+    """Train (or resume) into ``out_dir``. ``stop_at``: checkpoint and return None at that step, as an
+    interrupted run would (the tests resume from there)."""
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     category = _category(data_dir)
     n_classes = len(vocabulary(category)) + 1
@@ -100,7 +104,7 @@ def train(config: TrainConfig, data_dir: str | Path, out_dir: str | Path, log=No
         step += 1
         if step % config.log_every == 0 or step == config.steps:
             emit({"step": step, "loss": float(loss), "elapsed_s": round(time.perf_counter() - started, 1)})
-        if step % config.checkpoint_every == 0 or step == config.steps:
+        if step % config.checkpoint_every == 0 or step in (config.steps, stop_at):
             save_checkpoint(
                 last,
                 {
@@ -110,6 +114,8 @@ def train(config: TrainConfig, data_dir: str | Path, out_dir: str | Path, log=No
                     "step": step,
                 },
             )
+        if step == stop_at:
+            return None
     metrics = evaluate(model, test_set, n_classes)
     payload = {
         "model": model.state_dict(),
