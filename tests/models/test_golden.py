@@ -41,8 +41,8 @@ def test_pose_golden():
 def test_material_golden(name):
     model, sidecar, x, expected = _golden(name)
     out = model.run(image=x)
-    for name, value in expected.items():
-        np.testing.assert_allclose(out[name], value, atol=1e-4, rtol=1e-4)
+    for output, value in expected.items():
+        np.testing.assert_allclose(out[output], value, atol=1e-4, rtol=1e-4)
     assert out["category_logits"].argmax(axis=1).tolist() == sidecar["golden"]["expected_category"]
     assert out["material_logits"].argmax(axis=1).tolist() == sidecar["golden"]["expected_material"]
     assert len(sidecar["materials"]["ids"]) == 600 and sidecar["materials"]["ids"] == list(range(600))
