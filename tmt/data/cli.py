@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 from tmt.cli_args import positive_int as _positive
 from tmt.labels import CATEGORIES
@@ -31,6 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     build.add_argument("--out", required=True, help="output directory (re-running resumes it)")
     build.set_defaults(func=_build)
     register_pairs(sub)
+    register_benchmark(sub)
 
 
 def _pairs(args: argparse.Namespace) -> int:
@@ -54,3 +56,23 @@ def register_pairs(sub: argparse._SubParsersAction) -> None:
     pairs.add_argument("--test-every", type=_positive, default=10, help="every n-th pair is a test pair")
     pairs.add_argument("--out", required=True, help="output directory (re-running resumes it)")
     pairs.set_defaults(func=_pairs)
+
+
+def _benchmark(args: argparse.Namespace) -> int:
+    from tmt.eval.benchmark import BenchmarkConfig, build_benchmark
+
+    config = BenchmarkConfig(pairs_per_group=args.pairs_per_group, seed=args.seed)
+    records = build_benchmark(config, args.out, log=lambda m: print(m, file=sys.stderr, flush=True))
+    groups = sorted({r["group"] for r in records})
+    print(json.dumps({"out": args.out, "pairs": len(records), "groups": groups}, indent=2))
+    return 0
+
+
+def register_benchmark(sub: argparse._SubParsersAction) -> None:
+    bench = sub.add_parser(
+        "benchmark", help="the held-out evaluation benchmark (tmt eval builds it too): pairs in three groups"
+    )
+    bench.add_argument("--pairs-per-group", type=_positive, default=24, help="pairs per category and group")
+    bench.add_argument("--seed", type=int, default=20261212)
+    bench.add_argument("--out", required=True, help="output directory (re-running resumes it)")
+    bench.set_defaults(func=_benchmark)
