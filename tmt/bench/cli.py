@@ -186,6 +186,34 @@ def _bench_models(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_load(args: argparse.Namespace) -> int:
+    from tmt.bench.load import bench_load
+
+    figures = bench_load(
+        args.layouts, args.jobs, args.clients, args.poll, args.previews, args.api_processes, args.nice
+    )
+    _write(args.json, figures)
+    return 0 if all(f["errors"] == 0 for f in figures["layouts"].values()) else 1
+
+
+def _bench_faults(args: argparse.Namespace) -> int:
+    from tmt.bench.faults import bench_faults
+
+    figures = bench_faults(args.trials)
+    _write(args.json, figures)
+    return 0 if figures["ok"] == figures["trials"] else 1
+
+
+def _bench_batch(args: argparse.Namespace) -> int:
+    from tmt.bench.batch import bench_batch
+
+    figures = bench_batch(
+        args.rows, args.interrupt_after, args.workers, args.signal, args.concurrency, args.keep
+    )
+    _write(args.json, figures)
+    return 0 if figures["ok"] else 1
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     bench = subparsers.add_parser("bench", help="benchmarks that print figures and write JSON")
     sub = bench.add_subparsers(dest="bench_command", metavar="SUBCOMMAND", required=True)
@@ -214,3 +242,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     transfer.add_argument("--models", default=None, help="model directory (default: models/)")
     transfer.add_argument("--json", default="out/bench/transfer.json")
     transfer.set_defaults(func=_bench_transfer)
+    load = sub.add_parser("load", help="concurrent clients against the service on loopback, 1 and 2 workers")
+    load.add_argument("--jobs", type=int, default=500, help="jobs in all, per layout")
+    load.add_argument("--clients", type=int, default=50, help="concurrent clients (submit, poll, repeat)")
+    load.add_argument("--layouts", nargs="+", default=["1x1", "2x1", "1x2"], help="PROCESSESxCONCURRENCY")
+    load.add_argument("--poll", type=float, default=1.0, help="client poll interval, seconds")
+    load.add_argument("--previews", action="store_true", help="render previews too (default: pipeline only)")
+    load.add_argument("--api-processes", type=int, default=1, help="uvicorn processes (tmt serve --workers)")
+    load.add_argument("--nice", type=int, default=0, help="run the workers at this nice level")
+    load.add_argument("--json", default="out/bench/load.json")
+    load.set_defaults(func=_bench_load)
+    faults = sub.add_parser("faults", help="SIGKILL a worker in each stage of a job: done once, files whole")
+    faults.add_argument("--trials", type=int, default=20)
+    faults.add_argument("--json", default="out/bench/faults.json")
+    faults.set_defaults(func=_bench_faults)
+    batch = sub.add_parser("batch", help="tmt batch over many pairs, interrupted part-way and resumed")
+    batch.add_argument("--rows", type=int, default=1000)
+    batch.add_argument("--interrupt-after", type=int, default=100, help="results before the interruption")
+    batch.add_argument("--signal", choices=["INT", "KILL", "TERM"], default="KILL")
+    batch.add_argument("--workers", type=int, default=2, help="worker processes (concurrency 1 each)")
+    batch.add_argument("--concurrency", type=int, default=4, help="tmt batch --concurrency")
+    batch.add_argument("--keep", action="store_true", help="keep the logs and results")
+    batch.add_argument("--json", default="out/bench/batch.json")
+    batch.set_defaults(func=_bench_batch)

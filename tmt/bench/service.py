@@ -68,9 +68,10 @@ def tree_rss_mb(pid: int) -> float:
 
 
 class LocalService:
-    """``settings``: extra ``TMT_*`` variables; ``aof``: Redis's append-only file, fsynced every write."""
+    """``settings``: extra ``TMT_*`` variables; ``fsync``: Redis's append-only file, fsynced on every write
+    (``always``, nothing lost in a crash) or once a second (``everysec``, Redis's default for AOF)."""
 
-    def __init__(self, work: Path, settings: dict[str, str] | None = None, aof: bool = True) -> None:
+    def __init__(self, work: Path, settings: dict[str, str] | None = None, fsync: str = "always") -> None:
         import httpx
         import redis
 
@@ -80,7 +81,7 @@ class LocalService:
         self.work.mkdir(parents=True, exist_ok=True)
         self.redis_port, self.port = free_port(), free_port()
         self.url = f"http://127.0.0.1:{self.port}"
-        self.aof = aof
+        self.fsync = fsync
         self.env = {
             **os.environ,
             "PYOPENGL_PLATFORM": os.environ.get("PYOPENGL_PLATFORM", "egl"),
@@ -117,9 +118,7 @@ class LocalService:
 
     # -- Redis
     def start_redis(self) -> None:
-        persistence = (
-            ["--appendonly", "yes", "--appendfsync", "always"] if self.aof else ["--appendonly", "no"]
-        )
+        persistence = ["--appendonly", "yes", "--appendfsync", self.fsync]
         argv = [
             "redis-server",
             "--port",
@@ -206,6 +205,44 @@ class LocalService:
             if proc is not None:
                 stop_process(proc)
         self.workers.clear()
+
+
+def _tree_cpu_s(pid: int) -> float:
+    """CPU seconds (user + system) of a process and its live descendants, and of its reaped children."""
+    tick, total, todo = os.sysconf("SC_CLK_TCK"), 0, [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        total += sum(int(f) for f in fields[11:15])  # utime, stime, cutime, cstime
+        todo += _children(p)
+    return total / tick
+
+
+def _machine_busy_s() -> float:
+    fields = [int(f) for f in Path("/proc/stat").read_text().splitlines()[0].split()[1:]]
+    idle = fields[3] + fields[4]  # idle, iowait
+    return (sum(fields[:8]) - idle) / os.sysconf("SC_CLK_TCK")
+
+
+class CpuMeter:
+    """How many cores the machine was busy over an interval, and how many of those were ours (this process
+    and everything it started): the rest is other work sharing the machine."""
+
+    def __init__(self) -> None:
+        self.t0, self.busy0, self.ours0 = time.monotonic(), _machine_busy_s(), _tree_cpu_s(os.getpid())
+
+    def read(self) -> dict:
+        elapsed = max(1e-6, time.monotonic() - self.t0)
+        busy = (_machine_busy_s() - self.busy0) / elapsed
+        ours = (_tree_cpu_s(os.getpid()) - self.ours0) / elapsed
+        return {
+            "machine_busy_cores": round(busy, 2),
+            "ours_cores": round(ours, 2),
+            "others_cores": round(max(0.0, busy - ours), 2),
+        }
 
 
 def cpu_context() -> dict:
