@@ -8,7 +8,7 @@ PY := $(VENV)/bin/python
 export PYOPENGL_PLATFORM := egl
 export TMT_CACHE_DIR ?= $(CURDIR)/.cache/tmt
 
-.PHONY: help setup setup-train demo test lint bench eval eval-quick clean
+.PHONY: help setup setup-train setup-bench demo test lint bench audit eval eval-quick clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  %-12s %s\n", $$1, $$2}'
@@ -30,6 +30,16 @@ $(VENV)/.installed-train: $(VENV)/.installed requirements-train.lock
 
 setup-train: $(VENV)/.installed-train  ## add the training group (torch CPU wheel, onnx)
 
+$(VENV)-bench/.installed: requirements-bench.lock
+	test -x $(VENV)-bench/bin/python || python3 -m venv $(VENV)-bench
+	$(VENV)-bench/bin/python -m pip install -q -r requirements-bench.lock $(QUIET_PIP)
+	touch $@
+
+setup-bench: $(VENV)-bench/.installed  ## schemathesis and pip-audit, in their own venv (.venv-bench)
+
+audit: setup-bench  ## pip-audit on the lock files (needs PyPI's JSON API or OSV)
+	$(VENV)-bench/bin/pip-audit -r requirements.lock -r requirements-train.lock --no-deps --disable-pip
+
 demo: setup  ## the main job on the bundled sample, through the service (redis, worker, API on loopback)
 	$(VENV)/bin/tmt demo --service --out out/demo
 
@@ -45,6 +55,7 @@ bench: setup-train  ## every benchmark: shapes/s, renders/s, UV, per-model laten
 	$(VENV)/bin/tmt bench uv
 	$(VENV)/bin/tmt bench models
 	$(VENV)/bin/tmt bench transfer
+	$(VENV)/bin/tmt bench fuzz
 
 eval: setup-train  ## the paper's evaluation on the held-out benchmark -> docs/results.md, docs/results.json (~15 min)
 	$(VENV)/bin/tmt eval

@@ -25,6 +25,7 @@ log = logging.getLogger("tmt.api")
 router = APIRouter(prefix="/transfer", tags=["transfer"])
 ERRORS = {s: {"model": ErrorBody} for s in (400, 401, 404, 409, 413, 415, 422, 429, 503)}
 SSE_POLL_S = 0.25
+MAX_OFFSET = 1_000_000_000  # Redis takes 64-bit ranges; a larger offset would be a 500, not an empty page
 SSE_KEEPALIVE_S = 15.0
 
 
@@ -146,7 +147,7 @@ def list_transfers(
     tenant: TenantDep,
     store: StoreDep,
     settings: SettingsDep,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=MAX_OFFSET)] = 0,
     limit: Annotated[int, Query(ge=1, le=100)] = 20,
 ) -> TransfersPublic:
     """List the caller's jobs, newest first."""

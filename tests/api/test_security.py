@@ -77,6 +77,13 @@ def test_other_tenant_gets_404_on_every_job_route(client, settings):
     assert client.get("/transfer", headers=other).json()["count"] == 0
 
 
+def test_huge_pagination_is_a_4xx(client):
+    # found by schemathesis (tmt bench api-fuzz): an offset past 64 bits was a 500 from Redis
+    for query in ("offset=207440665562464124928", "offset=-1", "limit=0", "limit=101"):
+        r = client.get(f"/transfer?{query}")
+        assert r.status_code == 422 and r.json()["error"]["code"] == "invalid_request", query
+
+
 # ---------------------------------------------------------------------------------------------- pickle
 
 

@@ -186,6 +186,30 @@ def _bench_models(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_fuzz(args: argparse.Namespace) -> int:
+    from tmt.bench.fuzz import print_figures, run_fuzz
+
+    figures = run_fuzz(args.examples, args.seconds, args.cap)
+    print_figures(figures)
+    _write(args.json, figures)
+    found = sum(figures[t][k] for t in ("photo", "glb") for k in ("crashes", "hangs"))
+    return 1 if found else 0
+
+
+def _bench_api_fuzz(args: argparse.Namespace) -> int:
+    from tmt.bench.api_fuzz import find_schemathesis, run_api_fuzz
+
+    figures = run_api_fuzz(args.max_examples, args.max_time, find_schemathesis(args.schemathesis), Path(args.reports))
+    print(
+        f"schemathesis: {figures.get('operations', '?')} operations, {figures.get('operations_failed', '?')} failed,"
+        f" {figures['server_errors_logged_by_api']} server errors in the API log, {figures['seconds']} s"
+    )
+    for line in figures["summary"]:
+        print(f"  {line}")
+    _write(args.json, figures)
+    return 1 if figures["server_errors_logged_by_api"] or figures.get("operations_failed") else 0
+
+
 def _bench_load(args: argparse.Namespace) -> int:
     from tmt.bench.load import bench_load
 
@@ -242,6 +266,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     transfer.add_argument("--models", default=None, help="model directory (default: models/)")
     transfer.add_argument("--json", default="out/bench/transfer.json")
     transfer.set_defaults(func=_bench_transfer)
+    fuzz = sub.add_parser("fuzz", help="the photo and GLB readers under hypothesis: crashes, hangs, examples/s")
+    fuzz.add_argument("--examples", type=int, default=5000, help="per reader")
+    fuzz.add_argument("--seconds", type=float, default=120.0, help="at most, per reader")
+    fuzz.add_argument("--cap", type=float, default=2.0, help="per-example time cap (s); over it is a hang")
+    fuzz.add_argument("--json", default="out/bench/fuzz.json")
+    fuzz.set_defaults(func=_bench_fuzz)
+    api_fuzz = sub.add_parser("api-fuzz", help="schemathesis against the API's OpenAPI spec: server errors (must be 0)")
+    api_fuzz.add_argument("--max-examples", type=int, default=100, help="per operation")
+    api_fuzz.add_argument("--max-time", type=int, default=300, help="seconds, at most")
+    api_fuzz.add_argument("--schemathesis", default=None, help="the schemathesis command (default: .venv-bench)")
+    api_fuzz.add_argument("--reports", default="out/bench/api-fuzz")
+    api_fuzz.add_argument("--json", default="out/bench/api_fuzz.json")
+    api_fuzz.set_defaults(func=_bench_api_fuzz)
     load = sub.add_parser("load", help="concurrent clients against the service on loopback, 1 and 2 workers")
     load.add_argument("--jobs", type=int, default=500, help="jobs in all, per layout")
     load.add_argument("--clients", type=int, default=50, help="concurrent clients (submit, poll, repeat)")
