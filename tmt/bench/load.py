@@ -1,0 +1,200 @@
+"""``tmt bench load``: many concurrent clients against the service on loopback, for several worker layouts.
+
+For each layout (``1x1``: one worker process with one pool process; ``2x1``: two processes; ``1x2``: one
+process with two) a fresh service (redis-server, ``tmt serve``, the workers) is started, warmed up with a
+job per pool process, then ``clients`` threads each submit a job, poll it until it ends, and submit the
+next, until ``jobs`` jobs in all have ended (a closed loop: the queue holds at most ``clients`` jobs, the
+workers are saturated throughout). Measured: submit latency (client side, the whole POST with its
+uploads), end-to-end job latency (the job's own created -> finished timestamps), throughput, errors,
+the workers' peak memory (process trees, sampled), and the CPU the machine spent, ours and others'.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+import tempfile
+import threading
+import time
+from datetime import datetime
+from pathlib import Path
+
+from tmt.bench.service import KEY, SAMPLES, CpuMeter, LocalService, cpu_context, percentile_ms
+
+
+def _ts(value: str) -> float:
+    return datetime.fromisoformat(value).timestamp()  # Python 3.11 reads the "Z"
+
+
+def _layout(name: str) -> list[int]:
+    """``"2x1"`` -> two worker processes of concurrency 1."""
+    processes, concurrency = (int(p) for p in name.split("x"))
+    return [concurrency] * processes
+
+
+class _Clients:
+    def __init__(self, url: str, jobs: int, poll_s: float, previews: bool) -> None:
+        self.url, self.jobs, self.poll_s = url, jobs, poll_s
+        self.options = json.dumps({"previews": previews})
+        self.files = {
+            "photo": ("exemplar.jpg", (SAMPLES / "exemplar.jpg").read_bytes(), "image/jpeg"),
+            "shape": ("chair.glb", (SAMPLES / "chair.glb").read_bytes(), "model/gltf-binary"),
+        }
+        self.lock = threading.Lock()
+        self.next = 0
+        self.submit_s: list[float] = []
+        self.e2e_s: list[float] = []
+        self.spans: list[tuple[float, float]] = []
+        self.errors: list[str] = []
+
+    def _take(self) -> bool:
+        with self.lock:
+            if self.next >= self.jobs:
+                return False
+            self.next += 1
+            return True
+
+    def run_one_client(self) -> None:
+        import httpx
+
+        with httpx.Client(base_url=self.url, headers={"Authorization": f"Bearer {KEY}"}, timeout=60) as c:
+            while self._take():
+                try:
+                    self._one(c)
+                except httpx.HTTPError as err:
+                    with self.lock:
+                        self.errors.append(f"{type(err).__name__}: {err}")
+
+    def _one(self, c) -> None:
+        t = time.perf_counter()
+        r = c.post("/transfer", files=self.files, data={"options": self.options})
+        took = time.perf_counter() - t
+        with self.lock:
+            self.submit_s.append(took)
+        if r.status_code != 202:
+            with self.lock:
+                self.errors.append(f"submit: HTTP {r.status_code} {r.text[:200]}")
+            return
+        job_id = r.json()["id"]
+        while True:
+            time.sleep(self.poll_s)
+            job = c.get(f"/transfer/{job_id}").json()
+            if job["status"] in ("succeeded", "failed", "canceled"):
+                break
+        with self.lock:
+            if job["status"] != "succeeded":
+                self.errors.append(f"job {job_id} {job['status']}: {job.get('error')}")
+                return
+            created, finished = _ts(job["created_at"]), _ts(job["finished_at"])
+            self.e2e_s.append(finished - created)
+            self.spans.append((created, finished))
+
+
+def run_layout(
+    layout: str, jobs: int, clients: int, poll_s: float, previews: bool, api_processes: int, nice: int
+) -> dict:
+    import httpx
+
+    work = Path(tempfile.mkdtemp(prefix=f"tmt-bench-load-{layout}-"))
+    service = LocalService(work, fsync="everysec")
+    try:
+        service.start_api(api_processes)
+        for concurrency in _layout(layout):
+            service.start_worker(concurrency, nice=nice)
+        warm = _Clients(service.url, sum(_layout(layout)) * 2, 0.1, previews)
+        threads = [threading.Thread(target=warm.run_one_client) for _ in range(sum(_layout(layout)))]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        load = _Clients(service.url, jobs, poll_s, previews)
+        peak = [service.workers_rss_mb()]
+        stop = threading.Event()
+
+        def sample() -> None:
+            while not stop.wait(0.25):
+                peak.append(service.workers_rss_mb())
+
+        sampler = threading.Thread(target=sample, daemon=True)
+        sampler.start()
+        meter, started = CpuMeter(), time.perf_counter()
+        threads = [threading.Thread(target=load.run_one_client) for _ in range(clients)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        wall = time.perf_counter() - started
+        cpu = meter.read()
+        stop.set()
+        sampler.join()
+        metrics_ok = httpx.get(f"{service.url}/metrics", timeout=5).status_code == 200
+    finally:
+        service.stop()
+        shutil.rmtree(work, ignore_errors=True)
+    span = (max(f for _, f in load.spans) - min(c for c, _ in load.spans)) if load.spans else wall
+    figures = {
+        "layout": layout,
+        "worker_processes": len(_layout(layout)),
+        "pool_processes": sum(_layout(layout)),
+        "jobs": jobs,
+        "clients": clients,
+        "succeeded": len(load.e2e_s),
+        "errors": len(load.errors) + (0 if metrics_ok else 1),
+        "error_samples": load.errors[:5],
+        "submit_ms": {
+            "p50": percentile_ms(load.submit_s, 50),
+            "p99": percentile_ms(load.submit_s, 99),
+            "max": percentile_ms(load.submit_s, 100),
+        },
+        "end_to_end_ms": {"p50": percentile_ms(load.e2e_s, 50), "p95": percentile_ms(load.e2e_s, 95)},
+        "jobs_per_minute": round(60.0 * len(load.e2e_s) / span, 1) if span > 0 else None,
+        "wall_s": round(wall, 1),
+        "workers_peak_rss_mb": round(max(peak), 1),
+        "cpu": cpu,
+    }
+    print(
+        f"{layout}: {figures['succeeded']}/{jobs} jobs, {clients} clients, errors {figures['errors']}; "
+        f"submit p50 {figures['submit_ms']['p50']} ms p99 {figures['submit_ms']['p99']} ms; "
+        f"end-to-end p50 {figures['end_to_end_ms']['p50']} ms p95 {figures['end_to_end_ms']['p95']} ms; "
+        f"{figures['jobs_per_minute']} jobs/min; workers peak RSS {figures['workers_peak_rss_mb']} MB; "
+        f"CPU busy {cpu['machine_busy_cores']} cores (ours {cpu['ours_cores']}, others {cpu['others_cores']})",
+        flush=True,
+    )
+    return figures
+
+
+def bench_load(
+    layouts: list[str],
+    jobs: int,
+    clients: int,
+    poll_s: float = 1.0,
+    previews: bool = False,
+    api_processes: int = 1,
+    nice: int = 0,
+) -> dict:
+    figures: dict = {
+        "command": " ".join(["tmt", "bench", *sys.argv[2:]]) if len(sys.argv) > 2 else "tmt bench load",
+        "machine_before": cpu_context(),
+        "settings": {
+            "poll_s": poll_s,
+            "previews": previews,
+            "api_processes": api_processes,
+            "worker_nice": nice,
+            "threads_per_pool_process": "TMT_ORT_THREADS=1 LP_NUM_THREADS=1 OMP_NUM_THREADS=1",
+        },
+        "layouts": {},
+    }
+    for layout in layouts:
+        figures["layouts"][layout] = run_layout(layout, jobs, clients, poll_s, previews, api_processes, nice)
+    base = figures["layouts"].get("1x1")
+    if base and base["jobs_per_minute"]:
+        figures["throughput_ratio_vs_1x1"] = {
+            name: round(f["jobs_per_minute"] / base["jobs_per_minute"], 2)
+            for name, f in figures["layouts"].items()
+            if name != "1x1" and f["jobs_per_minute"]
+        }
+        for name, ratio in figures["throughput_ratio_vs_1x1"].items():
+            print(f"throughput {name} / 1x1: {ratio}x (target >= 1.8 for two pool processes)")
+    figures["machine_after"] = cpu_context()
+    return figures
