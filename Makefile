@@ -49,12 +49,15 @@ test: setup-train  ## run the test suite (the training smoke tests need torch)
 lint:  ## ruff on the package and tests
 	$(VENV)/bin/ruff check tmt training services api worker export tests
 
-bench: setup-train  ## every benchmark: shapes/s, renders/s, UV, per-model latency, transfer (JSON under out/bench/)
+bench: setup-train  ## every benchmark: shapes/s, renders/s, UV, per-model latency, transfer, service load, faults, batch (JSON under out/bench/)
 	$(VENV)/bin/tmt bench shapes
 	$(VENV)/bin/tmt bench render
 	$(VENV)/bin/tmt bench uv
 	$(VENV)/bin/tmt bench models
 	$(VENV)/bin/tmt bench transfer
+	$(VENV)/bin/tmt bench load
+	$(VENV)/bin/tmt bench faults
+	$(VENV)/bin/tmt bench batch
 	$(VENV)/bin/tmt bench fuzz
 
 eval: setup-train  ## the paper's evaluation on the held-out benchmark -> docs/results.md, docs/results.json (~15 min)
