@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
+from tests.integration.conftest import stack  # noqa: F401 - the real stack, for tests/api/test_hostile.py
 from tests.integration.stack import RedisServer
 
 

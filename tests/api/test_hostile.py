@@ -9,7 +9,6 @@ listening socket on loopback must see no connection).
 from __future__ import annotations
 
 import json
-import shutil
 import socket
 import time
 from pathlib import Path
@@ -19,22 +18,13 @@ import pytest
 
 from tests.data.make_bad import external_uri_glb
 from tests.integration.stack import KEYS as TENANTS
-from tests.integration.stack import SAMPLES, Stack, models_dir, shared_stack, wait_job
+from tests.integration.stack import SAMPLES, Stack, wait_job
 
 BAD = Path(__file__).resolve().parents[1] / "data" / "bad"
 MANIFEST = json.loads((BAD / "manifest.json").read_text())
 GOOD = {"photo": (SAMPLES / "exemplar.jpg").read_bytes(), "shape": (SAMPLES / "chair.glb").read_bytes()}
 TYPES = {"photo": "image/jpeg", "shape": "model/gltf-binary"}
 KEYS = ("key-a", "key-b", "key-c")  # three tenants: three times the stack's open-job limit in flight
-
-
-@pytest.fixture(scope="module")
-def stack(request) -> Stack:
-    if not shutil.which("redis-server"):
-        pytest.fail("redis-server is not installed (scripts/setup-system.sh installs it)")
-    if not (Path(models_dir()) / "pose.onnx").is_file():
-        pytest.fail(f"no models in {models_dir()}")
-    return shared_stack(request)
 
 
 def _stored_files(root: Path) -> set[Path]:

@@ -6,17 +6,15 @@ from __future__ import annotations
 
 import hashlib
 import ipaddress
-import shutil
 import socket
 import time
 import uuid
-from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
 
 from api.webhook import CallbackURLError, address_refusal, check_callback_url
-from tests.integration.stack import Stack, models_dir, sample_files, shared_stack, wait_for
+from tests.integration.stack import sample_files, wait_for
 from tmt.settings import Settings, hash_key
 
 # ---------------------------------------------------------------------------------------------- keys
@@ -95,15 +93,6 @@ def test_celery_speaks_json_only(settings):
     assert conf["accept_content"] == ["json"]
     app = producer(settings)
     assert app.conf.accept_content == ["json"] and app.conf.task_serializer == "json"
-
-
-@pytest.fixture(scope="module")
-def stack(request) -> Stack:
-    if not shutil.which("redis-server"):
-        pytest.fail("redis-server is not installed (scripts/setup-system.sh installs it)")
-    if not (Path(models_dir()) / "pose.onnx").is_file():
-        pytest.fail(f"no models in {models_dir()}")
-    return shared_stack(request)
 
 
 class _Canary:

@@ -506,120 +506,74 @@ def photo_expectation(name: str, code: str) -> dict:
     return {"at": J, "status": 202, "code": code}  # the pixels must be decoded to tell
 
 
+def _request(name: str, status: int, code: str, field: str, *, photo=None, shape=None, options=None) -> dict:
+    """One bad request: what it sends beside the bundled sample (``@good``) and the answer it must get."""
+    shape_spec = {} if shape == "missing" else shape or {}
+    case = {
+        "name": name,
+        "photo": {"file": "@good", **(photo or {})},
+        "shape": {"file": "@good", **shape_spec},
+    }
+    if shape == "missing":
+        del case["shape"]
+    if options is not None:
+        case["options"] = options
+    case["expect"] = {"status": status, "code": code, "field": field}
+    return case
+
+
 def requests() -> list[dict]:
-    """Bad requests: each names the files it sends (``@good`` = the bundled sample) and the answer."""
-    photo, shape = {"file": "@good"}, {"file": "@good"}
+    """Bad requests built from the bundled sample and the corpus, with the answer each must get."""
+    bad_name = (422, "invalid_filename")
     return [
-        {
-            "name": "photo_sent_as_html",
-            "photo": {**photo, "content_type": "text/html"},
-            "shape": shape,
-            "expect": {"status": 415, "code": "photo_unsupported_type", "field": "photo"},
-        },
-        {
-            "name": "photo_sent_as_svg",
-            "photo": {**photo, "content_type": "image/svg+xml"},
-            "shape": shape,
-            "expect": {"status": 415, "code": "photo_unsupported_type", "field": "photo"},
-        },
-        {
-            "name": "shape_sent_as_png",
-            "photo": photo,
-            "shape": {**shape, "content_type": "image/png"},
-            "expect": {"status": 415, "code": "shape_unsupported_type", "field": "shape"},
-        },
-        {
-            "name": "shape_sent_as_gltf_json",
-            "photo": photo,
-            "shape": {**shape, "content_type": "model/gltf+json"},
-            "expect": {"status": 415, "code": "shape_unsupported_type", "field": "shape"},
-        },
-        {
-            "name": "photo_too_large",
-            "photo": {**photo, "oversize": True},
-            "shape": shape,
-            "expect": {"status": 413, "code": "upload_too_large", "field": "photo"},
-        },
-        {
-            "name": "shape_too_large",
-            "photo": photo,
-            "shape": {**shape, "oversize": True},
-            "expect": {"status": 413, "code": "upload_too_large", "field": "shape"},
-        },
-        {
-            "name": "name_path_traversal",
-            "photo": photo,
-            "shape": {**shape, "filename": "../../x.glb"},
-            "expect": {"status": 422, "code": "invalid_filename", "field": "shape"},
-        },
-        {
-            "name": "name_absolute_path",
-            "photo": {**photo, "filename": "/etc/passwd"},
-            "shape": shape,
-            "expect": {"status": 422, "code": "invalid_filename", "field": "photo"},
-        },
-        {
-            "name": "name_backslash",
-            "photo": photo,
-            "shape": {**shape, "filename": "..\\..\\x.glb"},
-            "expect": {"status": 422, "code": "invalid_filename", "field": "shape"},
-        },
-        {
-            "name": "name_newline",
-            "photo": {**photo, "filename": "a.jpg\nFAKE LOG LINE"},
-            "shape": shape,
-            "expect": {"status": 422, "code": "invalid_filename", "field": "photo"},
-        },
-        {
-            "name": "name_nul",
-            "photo": photo,
-            "shape": {**shape, "filename": "x.glb\x00.jpg"},
-            "expect": {"status": 422, "code": "invalid_filename", "field": "shape"},
-        },
-        {
-            "name": "name_bidi_override",
-            "photo": {**photo, "filename": "chair\u202egpj.glb"},
-            "shape": shape,
-            "expect": {"status": 422, "code": "invalid_filename", "field": "photo"},
-        },
-        {
-            "name": "name_very_long",
-            "photo": photo,
-            "shape": {**shape, "filename": "a" * 300 + ".glb"},
-            "expect": {"status": 422, "code": "invalid_filename", "field": "shape"},
-        },
-        {
-            "name": "unicode_name_bad_shape",
-            "photo": photo,
-            "shape": {"file": "shapes/bad_magic.glb", "filename": "стул_椅子_🪑.glb"},
-            "expect": {"status": 415, "code": "shape_not_glb", "field": "shape"},
-        },
-        {
-            "name": "options_not_json",
-            "photo": photo,
-            "shape": shape,
-            "options": "{not json",
-            "expect": {"status": 422, "code": "invalid_options", "field": "options"},
-        },
-        {
-            "name": "options_unknown_field",
-            "photo": photo,
-            "shape": shape,
-            "options": '{"__class__": 1}',
-            "expect": {"status": 422, "code": "invalid_options", "field": "options.__class__"},
-        },
-        {
-            "name": "callback_to_metadata",
-            "photo": photo,
-            "shape": shape,
-            "options": '{"callback_url": "http://169.254.169.254/latest/meta-data"}',
-            "expect": {"status": 422, "code": "callback_url_not_allowed", "field": "options.callback_url"},
-        },
-        {
-            "name": "missing_shape_field",
-            "photo": photo,
-            "expect": {"status": 422, "code": "invalid_request", "field": "shape"},
-        },
+        _request(
+            "photo_sent_as_html", 415, "photo_unsupported_type", "photo", photo={"content_type": "text/html"}
+        ),
+        _request(
+            "photo_sent_as_svg",
+            415,
+            "photo_unsupported_type",
+            "photo",
+            photo={"content_type": "image/svg+xml"},
+        ),
+        _request(
+            "shape_sent_as_png", 415, "shape_unsupported_type", "shape", shape={"content_type": "image/png"}
+        ),
+        _request(
+            "shape_sent_as_gltf_json",
+            415,
+            "shape_unsupported_type",
+            "shape",
+            shape={"content_type": "model/gltf+json"},
+        ),
+        _request("photo_too_large", 413, "upload_too_large", "photo", photo={"oversize": True}),
+        _request("shape_too_large", 413, "upload_too_large", "shape", shape={"oversize": True}),
+        _request("name_path_traversal", *bad_name, "shape", shape={"filename": "../../x.glb"}),
+        _request("name_absolute_path", *bad_name, "photo", photo={"filename": "/etc/passwd"}),
+        _request("name_backslash", *bad_name, "shape", shape={"filename": "..\\..\\x.glb"}),
+        _request("name_newline", *bad_name, "photo", photo={"filename": "a.jpg\nFAKE LOG LINE"}),
+        _request("name_nul", *bad_name, "shape", shape={"filename": "x.glb\x00.jpg"}),
+        _request("name_bidi_override", *bad_name, "photo", photo={"filename": "chair\u202egpj.glb"}),
+        _request("name_very_long", *bad_name, "shape", shape={"filename": "a" * 300 + ".glb"}),
+        _request(
+            "unicode_name_bad_shape",
+            415,
+            "shape_not_glb",
+            "shape",
+            shape={"file": "shapes/bad_magic.glb", "filename": "стул_椅子_🪑.glb"},
+        ),
+        _request("options_not_json", 422, "invalid_options", "options", options="{not json"),
+        _request(
+            "options_unknown_field", 422, "invalid_options", "options.__class__", options='{"__class__": 1}'
+        ),
+        _request(
+            "callback_to_metadata",
+            422,
+            "callback_url_not_allowed",
+            "options.callback_url",
+            options='{"callback_url": "http://169.254.169.254/latest/meta-data"}',
+        ),
+        _request("missing_shape_field", 422, "invalid_request", "shape", shape="missing"),
     ]
 
 
