@@ -79,3 +79,33 @@ def test_worker_rides_out_a_redis_restart_mid_job(aof_stack):
         after = wait_job(c, c.post("/transfer", files=sample_files()).json()["id"], timeout=60)
         assert after["status"] == "succeeded" and after["attempts"] == 1
         assert s.worker.poll() is None
+
+
+def test_broker_unreachable_at_submit_is_a_503_and_leaves_no_job(stack, tmp_path):
+    """The job store answers but the message cannot be queued (Redis gone between the two): 503
+    ``queue_unavailable``, and the record is withdrawn, so no queued job waits for a message that is not there.
+    The app runs in-process here with a real producer whose broker is a closed port."""
+    from fastapi.testclient import TestClient
+
+    from api.deps import get_celery
+    from api.main import create_app
+    from api.queue import producer
+    from tests.integration.stack import free_port
+    from tmt.settings import Settings
+
+    settings = Settings(
+        redis_url=stack.redis.url, storage_dir=tmp_path / "artifacts", api_keys={"kq": "tenant-queue"}
+    )
+    dead = producer(settings.model_copy(update={"redis_url": f"redis://127.0.0.1:{free_port()}/0"}))
+    dead.conf.broker_connection_timeout = 1
+    dead.conf.task_publish_retry_policy = {"max_retries": 1, "interval_start": 0, "interval_step": 0.1}
+    app = create_app(settings)
+    app.dependency_overrides[get_celery] = lambda: dead
+    with TestClient(app, raise_server_exceptions=False) as c:
+        c.headers["Authorization"] = "Bearer kq"
+        r = c.post("/transfer", files=sample_files())
+        assert r.status_code == 503, r.text
+        assert r.json()["error"]["code"] == "queue_unavailable" and "Retry-After" in r.headers
+        assert c.get("/transfer").json()["count"] == 0  # withdrawn
+    assert stack.redis.client.scard("tmt:tenant:tenant-queue:open") == 0
+    assert not list((tmp_path / "artifacts").glob("tenant-queue/*"))  # and its files removed
