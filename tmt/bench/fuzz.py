@@ -5,7 +5,9 @@ chair) and applies a few mutations that hypothesis draws: bit flips, byte overwr
 inserted or deleted runs, and changes to header fields (PNG IHDR and JPEG SOF sizes; GLB header
 length/version, chunk lengths, numbers in the JSON). The reader must return or raise ``InputError``;
 any other exception is a crash and an example over the time cap is a hang, both recorded with the
-mutated bytes' hash and kept going (so the figure is a count, not the first failure).
+seed, the mutations and the mutated bytes' hash (``mutate(seeds[seed], ops)`` reproduces it), and the run
+goes on (so the figure is a count, not the first failure). The cap is wall-clock time, so a busy machine
+can turn a slow example into a hang: rerun the example alone to tell.
 """
 
 from __future__ import annotations
@@ -251,11 +253,14 @@ def fuzz(
         except InputError as err:
             tally.codes[err.code] = tally.codes.get(err.code, 0) + 1
         except _Hang:
-            tally.hangs.append({"sha256": hashlib.sha256(data).hexdigest(), "ops": repr(ops)[:300]})
+            tally.hangs.append(
+                {"sha256": hashlib.sha256(data).hexdigest(), "seed": which, "ops": repr(ops)[:300]}
+            )
         except Exception as err:  # noqa: BLE001 - what the benchmark looks for: anything but InputError
             tally.crashes.append(
                 {
                     "sha256": hashlib.sha256(data).hexdigest(),
+                    "seed": which,
                     "ops": repr(ops)[:300],
                     "error": f"{type(err).__name__}: {err}"[:300],
                     "where": traceback.format_exc(limit=-3)[-600:],
@@ -268,7 +273,9 @@ def fuzz(
             if elapsed > cap_s and not any(
                 h["sha256"] == hashlib.sha256(data).hexdigest() for h in tally.hangs
             ):
-                tally.hangs.append({"sha256": hashlib.sha256(data).hexdigest(), "ops": repr(ops)[:300]})
+                tally.hangs.append(
+                    {"sha256": hashlib.sha256(data).hexdigest(), "seed": which, "ops": repr(ops)[:300]}
+                )
 
     try:
         run()
