@@ -241,6 +241,22 @@ def write_markdown(path: Path, figures: dict, failures: list[dict]) -> None:
             for b, p in figures["preference"].items()
         ],
         "",
+        "By category (all groups; Mat-acc / Cat-acc / normalised Mat-dis):",
+        "",
+        "| category | " + " | ".join(NAMES[m] for m in figures["table3"]["all"]) + " |",
+        "|---|" + "---|" * len(figures["table3"]["all"]),
+        *[
+            f"| {category} | "
+            + " | ".join(
+                f"{row['mat_acc']:.1f} / {row['cat_acc']:.1f} / {row['mat_dis_norm']:.3f}"
+                if row["parts"]
+                else "-"
+                for row in rows.values()
+            )
+            + " |"
+            for category, rows in figures["by_category"].items()
+        ],
+        "",
         "![Table 3](results/table3.png)",
         "",
         "## Robustness",
