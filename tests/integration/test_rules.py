@@ -63,7 +63,7 @@ def test_image_pixels_limit(stack):
         _is_error(r, 422, "photo_too_many_pixels", "photo")
 
 
-def test_shape_faces_limit_fails_the_job_with_its_code(stack, tmp_path):
+def test_shape_faces_limit_is_refused_at_submission(stack, tmp_path):
     sphere = trimesh.creation.icosphere(subdivisions=5)  # 20480 faces > 15000
     scene = trimesh.Scene()
     scene.add_geometry(sphere, node_name="seat", geom_name="seat")
@@ -73,11 +73,9 @@ def test_shape_faces_limit_fails_the_job_with_its_code(stack, tmp_path):
             "/transfer",
             files={"photo": ("p.jpg", PHOTO, "image/jpeg"), "shape": ("ball.glb", data, "model/gltf-binary")},
         )
-        assert r.status_code == 202, r.text
-        job = wait_job(c, r.json()["id"])
-        assert job["status"] == "failed" and job["error"]["code"] == "shape_too_many_faces", job
-        assert job["error"]["field"] == "shape" and "15000" in job["error"]["message"]
-        assert job["attempts"] == 1
+        # counted from the accessors by the API's structure check (check_glb), before any job exists
+        error = _is_error(r, 422, "shape_too_many_faces", "shape")
+        assert "15000" in error["message"]
 
 
 def test_open_jobs_per_tenant_limit(stack):
@@ -152,7 +150,8 @@ def test_bad_input_at_the_api_is_a_4xx(stack):
 
 def test_bad_input_in_the_worker_fails_at_once_with_its_code(stack):
     corrupt_photo = PHOTO[:200] + bytes(range(256)) * 20  # a JPEG header, then garbage
-    corrupt_shape = b"glTF" + b"\x02\x00\x00\x00" + b"\xff" * 64
+    # a sound GLB structure (the API passes it) whose vertices are NaN: only reading them tells
+    nan_shape = (SAMPLES.parent / "tests" / "data" / "bad" / "shapes" / "nan_vertices.glb").read_bytes()
     with stack.client("key-a") as c:
         a = c.post(
             "/transfer",
@@ -165,13 +164,13 @@ def test_bad_input_in_the_worker_fails_at_once_with_its_code(stack):
             "/transfer",
             files={
                 "photo": ("p.jpg", PHOTO, "image/jpeg"),
-                "shape": ("bad.glb", corrupt_shape, "model/gltf-binary"),
+                "shape": ("bad.glb", nan_shape, "model/gltf-binary"),
             },
         )
         k = c.post("/transfer", files=sample_files(), data={"options": '{"category": "sofa"}'})
         for r, code, field in (
             (a, "photo_corrupt", "photo"),
-            (b, "shape_corrupt", "shape"),
+            (b, "shape_non_finite", "shape"),
             (k, "category_unknown", "options.category"),
         ):
             assert r.status_code == 202, r.text
