@@ -10,6 +10,7 @@ reconnects by itself.
 from __future__ import annotations
 
 import logging
+import time
 import uuid
 
 import redis
@@ -74,6 +75,7 @@ def install(app: FastAPI) -> None:
     async def _request_id(request: Request, call_next):
         rid = request.headers.get("x-request-id") or uuid.uuid4().hex
         request.state.request_id = rid[:64]
+        started = time.perf_counter()
         try:
             response = await call_next(request)
         except Exception:  # what no handler caught: log with the id, answer without the traceback
@@ -82,6 +84,8 @@ def install(app: FastAPI) -> None:
                 500, "internal_error", f"an internal error occurred; quote request id {rid} when reporting it"
             )
         response.headers["X-Request-ID"] = request.state.request_id
+        # The app's own time, so a client can tell server time from network and client-side waits.
+        response.headers["Server-Timing"] = f"app;dur={(time.perf_counter() - started) * 1000:.1f}"
         return response
 
     @app.exception_handler(ApiError)

@@ -13,7 +13,10 @@ from tests.integration.stack import SECRET, sample_files, wait_for, wait_job
 
 
 def test_health_and_readiness(stack):
-    assert httpx.get(f"{stack.url}/healthz").json() == {"status": "ok"}
+    health = httpx.get(f"{stack.url}/healthz")
+    assert health.json() == {"status": "ok"}
+    # every response says how long the app itself took (the load benchmark reads it)
+    assert float(health.headers["server-timing"].removeprefix("app;dur=")) >= 0
     r = httpx.get(f"{stack.url}/readyz")
     assert r.status_code == 200, r.text
     body = r.json()

@@ -44,6 +44,7 @@ class _Clients:
         self.lock = threading.Lock()
         self.next = 0
         self.submit_s: list[float] = []
+        self.submit_server_s: list[float] = []  # the API's own time (Server-Timing), without client-side waits
         self.e2e_s: list[float] = []
         self.spans: list[tuple[float, float]] = []
         self.errors: list[str] = []
@@ -70,8 +71,11 @@ class _Clients:
         t = time.perf_counter()
         r = c.post("/transfer", files=self.files, data={"options": self.options})
         took = time.perf_counter() - t
+        server = r.headers.get("server-timing", "").partition("dur=")[2]
         with self.lock:
             self.submit_s.append(took)
+            if server:
+                self.submit_server_s.append(float(server) / 1000.0)
         if r.status_code != 202:
             with self.lock:
                 self.errors.append(f"submit: HTTP {r.status_code} {r.text[:200]}")
@@ -147,6 +151,10 @@ def run_layout(
             "p99": percentile_ms(load.submit_s, 99),
             "max": percentile_ms(load.submit_s, 100),
         },
+        "submit_server_ms": {
+            "p50": percentile_ms(load.submit_server_s, 50),
+            "p99": percentile_ms(load.submit_server_s, 99),
+        },
         "end_to_end_ms": {"p50": percentile_ms(load.e2e_s, 50), "p95": percentile_ms(load.e2e_s, 95)},
         "jobs_per_minute": round(60.0 * len(load.e2e_s) / span, 1) if span > 0 else None,
         "wall_s": round(wall, 1),
@@ -155,7 +163,8 @@ def run_layout(
     }
     print(
         f"{layout}: {figures['succeeded']}/{jobs} jobs, {clients} clients, errors {figures['errors']}; "
-        f"submit p50 {figures['submit_ms']['p50']} ms p99 {figures['submit_ms']['p99']} ms; "
+        f"submit p50 {figures['submit_ms']['p50']} ms p99 {figures['submit_ms']['p99']} ms "
+        f"(in the API: p50 {figures['submit_server_ms']['p50']} ms p99 {figures['submit_server_ms']['p99']} ms); "
         f"end-to-end p50 {figures['end_to_end_ms']['p50']} ms p95 {figures['end_to_end_ms']['p95']} ms; "
         f"{figures['jobs_per_minute']} jobs/min; workers peak RSS {figures['workers_peak_rss_mb']} MB; "
         f"CPU busy {cpu['machine_busy_cores']} cores (ours {cpu['ours_cores']}, others {cpu['others_cores']})",
