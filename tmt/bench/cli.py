@@ -214,7 +214,14 @@ def _bench_load(args: argparse.Namespace) -> int:
     from tmt.bench.load import bench_load
 
     figures = bench_load(
-        args.layouts, args.jobs, args.clients, args.poll, args.previews, args.api_processes, args.nice
+        args.layouts,
+        args.jobs,
+        args.clients,
+        args.poll,
+        args.previews,
+        args.api_processes,
+        args.nice,
+        args.client_processes,
     )
     _write(args.json, figures)
     return 0 if all(f["errors"] == 0 for f in figures["layouts"].values()) else 1
@@ -287,6 +294,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     load.add_argument("--previews", action="store_true", help="render previews too (default: pipeline only)")
     load.add_argument("--api-processes", type=int, default=1, help="uvicorn processes (tmt serve --workers)")
     load.add_argument("--nice", type=int, default=0, help="run the workers at this nice level")
+    load.add_argument(
+        "--client-processes", type=int, default=1, help="spread the client threads over this many processes"
+    )
     load.add_argument("--json", default="out/bench/load.json")
     load.set_defaults(func=_bench_load)
     faults = sub.add_parser("faults", help="SIGKILL a worker in each stage of a job: done once, files whole")

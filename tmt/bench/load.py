@@ -95,8 +95,45 @@ class _Clients:
             self.spans.append((created, finished))
 
 
+def _client_process(url: str, jobs: int, clients: int, poll_s: float, previews: bool) -> dict:
+    """One process of client threads; returns its samples (lists pickle back to the parent)."""
+    load = _Clients(url, jobs, poll_s, previews)
+    threads = [threading.Thread(target=load.run_one_client) for _ in range(clients)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    keys = ("submit_s", "submit_server_s", "e2e_s", "spans", "errors")
+    return {k: getattr(load, k) for k in keys}
+
+
+def _run_clients(url: str, jobs: int, clients: int, poll_s: float, previews: bool, processes: int) -> _Clients:
+    """``clients`` threads spread over ``processes`` processes (client threads in one process wait for
+    one another's GIL, which the client-side submit latency would count), their samples merged."""
+    import multiprocessing
+
+    shares = [(jobs * (i + 1)) // processes - (jobs * i) // processes for i in range(processes)]
+    threads = [(clients * (i + 1)) // processes - (clients * i) // processes for i in range(processes)]
+    with multiprocessing.get_context("fork").Pool(processes) as pool:
+        parts = pool.starmap(
+            _client_process, [(url, j, max(t, 1), poll_s, previews) for j, t in zip(shares, threads)]
+        )
+    merged = _Clients(url, jobs, poll_s, previews)
+    for part in parts:
+        for key, values in part.items():
+            getattr(merged, key).extend(tuple(v) if key == "spans" else v for v in values)
+    return merged
+
+
 def run_layout(
-    layout: str, jobs: int, clients: int, poll_s: float, previews: bool, api_processes: int, nice: int
+    layout: str,
+    jobs: int,
+    clients: int,
+    poll_s: float,
+    previews: bool,
+    api_processes: int,
+    nice: int,
+    client_processes: int = 1,
 ) -> dict:
     import httpx
 
@@ -112,7 +149,6 @@ def run_layout(
             t.start()
         for t in threads:
             t.join()
-        load = _Clients(service.url, jobs, poll_s, previews)
         peak = [service.workers_rss_mb()]
         stop = threading.Event()
 
@@ -123,11 +159,7 @@ def run_layout(
         sampler = threading.Thread(target=sample, daemon=True)
         sampler.start()
         meter, started = CpuMeter(), time.perf_counter()
-        threads = [threading.Thread(target=load.run_one_client) for _ in range(clients)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
+        load = _run_clients(service.url, jobs, clients, poll_s, previews, client_processes)
         wall = time.perf_counter() - started
         cpu = meter.read()
         stop.set()
@@ -181,6 +213,7 @@ def bench_load(
     previews: bool = False,
     api_processes: int = 1,
     nice: int = 0,
+    client_processes: int = 1,
 ) -> dict:
     figures: dict = {
         "command": " ".join(["tmt", "bench", *sys.argv[2:]]) if len(sys.argv) > 2 else "tmt bench load",
@@ -190,12 +223,15 @@ def bench_load(
             "previews": previews,
             "api_processes": api_processes,
             "worker_nice": nice,
+            "client_processes": client_processes,
             "threads_per_pool_process": "TMT_ORT_THREADS=1 LP_NUM_THREADS=1 OMP_NUM_THREADS=1",
         },
         "layouts": {},
     }
     for layout in layouts:
-        figures["layouts"][layout] = run_layout(layout, jobs, clients, poll_s, previews, api_processes, nice)
+        figures["layouts"][layout] = run_layout(
+            layout, jobs, clients, poll_s, previews, api_processes, nice, client_processes
+        )
     base = figures["layouts"].get("1x1")
     if base and base["jobs_per_minute"]:
         figures["throughput_ratio_vs_1x1"] = {
