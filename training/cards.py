@@ -63,6 +63,7 @@ SIMPLIFICATIONS = {
             "Distance is not estimated: every crop is object-centred, so the pipeline frames the shape from the "
             "predicted field of view instead (the fov head is about chance, 6 degrees median error)."
         ),
+        "Measured cost of the training budget (held-out evaluations during the committed run, `runs/pose/train.log`): median azimuth error 15.7° at 500 steps, 7.0° at 1,000, 5.0° at 1,500, 4.5° at 2,000; mirror share 10.4 %, 9.0 %, 7.3 %, 7.8 %. The curve is still falling: more steps are the cheapest gain.",
     ],
     "material": [
         (
@@ -77,6 +78,7 @@ SIMPLIFICATIONS = {
             "L_dis is computed on D divided by its mean off-diagonal distance, so alpha5 = 10 does not swamp the "
             "cross-entropies (raw D averages about 35 Lab units)."
         ),
+        "Measured (`docs/ablations.md`, Setting 2 runs of 500 steps that differ in one thing, held-out shapes): Cat-acc 55.5 % for this network, 56.5 % at 96 px (resolution costs nothing measurable at this budget), 52.2 % with half the residual blocks (depth costs 3.3 points), and 67.9 % for the same network at 1,500 steps: the training budget is by far the largest cost, +12.4 points for 3x the steps.",
     ],
     "finetune": [
         (
@@ -100,6 +102,7 @@ SIMPLIFICATIONS = {
             "term and no context loss."
         ),
         "900 steps of batch 4 on a few hundred generated pairs per category.",
+        "Measured (`docs/ablations.md`, chair, 300-step runs that differ in one thing, held-out pairs; P̂_s pixel accuracy / Ô_c Lab error): all terms 0.323 / 18.8; without the feature terms (the VGG stand-in) 0.322 / 18.7, so the random-feature losses buy nothing measurable and a trained feature network is what a VGG replacement would need; without the rendered ground truth (the paper's terms only) 0.241 / 23.5, so our world's supervision is worth 8 points and 4.7 Lab units; at 900 steps 0.406 / 14.7 (budget: +8 points).",
     ],
     "segmentation": [
         (
