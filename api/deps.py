@@ -1,4 +1,9 @@
-"""FastAPI dependencies as ``Annotated`` aliases, so routes stay short."""
+"""FastAPI dependencies as ``Annotated`` aliases, so routes stay short.
+
+They are ``async def`` although none awaits: none blocks (no I/O, only objects made once and a hash),
+and FastAPI runs a plain ``def`` dependency in its thread pool, one hop per dependency per request. Under
+load those hops, each waiting for the GIL, were most of a submission's p99 (``tmt bench load``).
+"""
 
 from __future__ import annotations
 
@@ -23,25 +28,26 @@ SettingsDep = Annotated[Settings, Depends(get_settings)]
 
 
 @lru_cache
-def _redis(url: str) -> redis.Redis:
+def redis_for(url: str) -> redis.Redis:
+    """One client (and connection pool) per URL for the process."""
     return connect(url)
 
 
-def get_redis(settings: SettingsDep) -> redis.Redis:
-    return _redis(settings.redis_url)
+async def get_redis(settings: SettingsDep) -> redis.Redis:
+    return redis_for(settings.redis_url)
 
 
 RedisDep = Annotated[redis.Redis, Depends(get_redis)]
 
 
-def get_store(settings: SettingsDep, client: RedisDep) -> JobStore:
+async def get_store(settings: SettingsDep, client: RedisDep) -> JobStore:
     return JobStore(client, settings.job_ttl_s)
 
 
 StoreDep = Annotated[JobStore, Depends(get_store)]
 
 
-def get_storage(settings: SettingsDep) -> Storage:
+async def get_storage(settings: SettingsDep) -> Storage:
     return _storage_for(settings)
 
 
@@ -51,7 +57,7 @@ StorageDep = Annotated[Storage, Depends(get_storage)]
 _producers: dict[str, Celery] = {}
 
 
-def get_celery(settings: SettingsDep) -> Celery:
+async def get_celery(settings: SettingsDep) -> Celery:
     """A Celery app that only sends tasks by name (one per distinct settings; they are created once)."""
     key = settings.model_dump_json()
     if key not in _producers:
@@ -67,7 +73,7 @@ class Tenant:
     name: str
 
 
-def get_tenant(settings: SettingsDep, authorization: Annotated[str | None, Header()] = None) -> Tenant:
+async def get_tenant(settings: SettingsDep, authorization: Annotated[str | None, Header()] = None) -> Tenant:
     """The caller's tenant from ``Authorization: Bearer <key>``."""
     challenge = {"WWW-Authenticate": "Bearer"}
     if not authorization:

@@ -85,7 +85,9 @@ def install(app: FastAPI) -> None:
             )
         response.headers["X-Request-ID"] = request.state.request_id
         # The app's own time, so a client can tell server time from network and client-side waits.
-        response.headers["Server-Timing"] = f"app;dur={(time.perf_counter() - started) * 1000:.1f}"
+        app = f"app;dur={(time.perf_counter() - started) * 1000:.1f}"
+        phases = response.headers.get("server-timing")
+        response.headers["Server-Timing"] = f"{app}, {phases}" if phases else app
         return response
 
     @app.exception_handler(ApiError)

@@ -13,10 +13,11 @@ from fastapi.routing import APIRoute
 from fastapi.staticfiles import StaticFiles
 
 from api import errors
-from api.deps import get_redis, get_storage
+from api.deps import redis_for
 from api.jobs import JobStore
 from api.metrics import RequestMetrics
 from api.routes import health, transfer, web
+from api.storage import get_storage
 from tmt.settings import Settings, get_settings
 
 log = logging.getLogger("tmt.api")
@@ -24,7 +25,7 @@ log = logging.getLogger("tmt.api")
 
 async def _sweep_forever(settings: Settings) -> None:
     """Remove expired jobs and their files (idempotent, so several replicas may all run it)."""
-    store = JobStore(get_redis(settings), settings.job_ttl_s)
+    store = JobStore(redis_for(settings.redis_url), settings.job_ttl_s)
     storage = get_storage(settings)
     while True:
         try:
@@ -53,7 +54,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         summary="Photo-to-shape material transfer: a photo and a segmented GLB in, a PBR-textured GLB out.",
         lifespan=lifespan,
     )
-    app.dependency_overrides[get_settings] = lambda: settings
+    async def _settings() -> Settings:  # async: see api.deps
+        return settings
+
+    app.dependency_overrides[get_settings] = _settings
     errors.install(app)
     app.add_middleware(RequestMetrics)
     for router in (transfer.router, health.router, web.router):

@@ -6,6 +6,7 @@ import asyncio
 import hashlib
 import json
 import logging
+import time
 from typing import Annotated
 
 import anyio
@@ -27,6 +28,21 @@ ERRORS = {s: {"model": ErrorBody} for s in (400, 401, 404, 409, 413, 415, 422, 4
 SSE_POLL_S = 0.25
 MAX_OFFSET = 1_000_000_000  # Redis takes 64-bit ranges; a larger offset would be a 500, not an empty page
 SSE_KEEPALIVE_S = 15.0
+
+
+class _PhaseClock:
+    """Times the phases of a submission, for the ``Server-Timing`` header (the load benchmark reads it)."""
+
+    def __init__(self) -> None:
+        self.last, self.phases = time.perf_counter(), []
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.phases.append((name, (now - self.last) * 1000.0))
+        self.last = now
+
+    def header(self) -> str:
+        return ", ".join(f"{name};dur={ms:.1f}" for name, ms in self.phases)
 
 
 def _owned(store, job_id: str, tenant: str) -> Job:
@@ -86,11 +102,13 @@ def submit_transfer(
     length = int(request.headers.get("content-length") or 0)
     if length > 2 * settings.max_upload_bytes + 1_000_000:
         raise ApiError(413, "upload_too_large", "the request is larger than two uploads at the size limit")
+    clock = _PhaseClock()
     opts = _parse_options(options, settings)
     check_filename(photo, "photo")
     check_filename(shape, "shape")
     photo_bytes = check_photo(photo, settings.max_upload_bytes, settings.max_image_pixels)
     shape_bytes = check_shape(shape, settings.max_upload_bytes, settings.max_shape_faces)
+    clock.lap("checks")
 
     options_dict = opts.model_dump(mode="json")
     fingerprint = hashlib.sha256(
@@ -108,6 +126,7 @@ def submit_transfer(
             idempotency_key=idempotency_key,
             fingerprint=fingerprint,
         )
+        clock.lap("record")
     except JobLimitError:
         raise ApiError(
             429,
@@ -126,12 +145,14 @@ def submit_transfer(
         try:
             storage.put(tenant.name, job.id, "input/photo", photo_bytes)
             storage.put(tenant.name, job.id, "input/shape.glb", shape_bytes)
+            clock.lap("storage")
         except OSError as err:
             _withdraw(store, storage, job)
             log.warning("storage not writable, job %s withdrawn: %s", job.id, err)
             raise unavailable("storage_unavailable", "the artifact storage", err.strerror) from None
         try:
             celery.send_task(TRANSFER_TASK, args=[job.id], task_id=job.id)
+            clock.lap("queue")
         except Exception:
             _withdraw(store, storage, job)
             raise  # the handlers answer 503 queue_unavailable for the broker, 500 for anything else
@@ -139,6 +160,7 @@ def submit_transfer(
     else:
         response.headers["Idempotent-Replayed"] = "true"
     response.headers["Location"] = f"/transfer/{job.id}"
+    response.headers["Server-Timing"] = clock.header()
     return TransferPublic.from_job(job)
 
 

@@ -33,6 +33,16 @@ def _layout(name: str) -> list[int]:
     return [concurrency] * processes
 
 
+def _server_timing(header: str) -> dict[str, float]:
+    """``"app;dur=3.1, checks;dur=1.2"`` -> {"app": 3.1, "checks": 1.2} (milliseconds)."""
+    out = {}
+    for entry in header.split(","):
+        name, _, dur = entry.strip().partition(";dur=")
+        if name and dur:
+            out[name] = float(dur)
+    return out
+
+
 class _Clients:
     def __init__(self, url: str, jobs: int, poll_s: float, previews: bool) -> None:
         self.url, self.jobs, self.poll_s = url, jobs, poll_s
@@ -45,6 +55,7 @@ class _Clients:
         self.next = 0
         self.submit_s: list[float] = []
         self.submit_server_s: list[float] = []  # the API's own time (Server-Timing), without client-side waits
+        self.phases: dict[str, list[float]] = {}  # the submission's phases in the API (checks, record, ...)
         self.e2e_s: list[float] = []
         self.spans: list[tuple[float, float]] = []
         self.errors: list[str] = []
@@ -71,11 +82,13 @@ class _Clients:
         t = time.perf_counter()
         r = c.post("/transfer", files=self.files, data={"options": self.options})
         took = time.perf_counter() - t
-        server = r.headers.get("server-timing", "").partition("dur=")[2]
+        timing = _server_timing(r.headers.get("server-timing", ""))
         with self.lock:
             self.submit_s.append(took)
-            if server:
-                self.submit_server_s.append(float(server) / 1000.0)
+            if "app" in timing:
+                self.submit_server_s.append(timing.pop("app") / 1000.0)
+            for phase, ms in timing.items():
+                self.phases.setdefault(phase, []).append(ms / 1000.0)
         if r.status_code != 202:
             with self.lock:
                 self.errors.append(f"submit: HTTP {r.status_code} {r.text[:200]}")
@@ -104,7 +117,7 @@ def _client_process(url: str, jobs: int, clients: int, poll_s: float, previews: 
     for t in threads:
         t.join()
     keys = ("submit_s", "submit_server_s", "e2e_s", "spans", "errors")
-    return {k: getattr(load, k) for k in keys}
+    return {k: getattr(load, k) for k in keys} | {"phases": load.phases}
 
 
 def _run_clients(url: str, jobs: int, clients: int, poll_s: float, previews: bool, processes: int) -> _Clients:
@@ -120,6 +133,8 @@ def _run_clients(url: str, jobs: int, clients: int, poll_s: float, previews: boo
         )
     merged = _Clients(url, jobs, poll_s, previews)
     for part in parts:
+        for phase, values in part.pop("phases").items():
+            merged.phases.setdefault(phase, []).extend(values)
         for key, values in part.items():
             getattr(merged, key).extend(tuple(v) if key == "spans" else v for v in values)
     return merged
@@ -186,6 +201,9 @@ def run_layout(
         "submit_server_ms": {
             "p50": percentile_ms(load.submit_server_s, 50),
             "p99": percentile_ms(load.submit_server_s, 99),
+        },
+        "submit_phases_ms": {
+            phase: {"p50": percentile_ms(v, 50), "p99": percentile_ms(v, 99)} for phase, v in load.phases.items()
         },
         "end_to_end_ms": {"p50": percentile_ms(load.e2e_s, 50), "p95": percentile_ms(load.e2e_s, 95)},
         "jobs_per_minute": round(60.0 * len(load.e2e_s) / span, 1) if span > 0 else None,
