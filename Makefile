@@ -8,7 +8,7 @@ PY := $(VENV)/bin/python
 export PYOPENGL_PLATFORM := egl
 export TMT_CACHE_DIR ?= $(CURDIR)/.cache/tmt
 
-.PHONY: help setup setup-train setup-bench demo test lint bench audit eval eval-quick clean
+.PHONY: help setup setup-train setup-bench demo test lint bench audit eval eval-quick ablations clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  %-12s %s\n", $$1, $$2}'
@@ -104,6 +104,10 @@ models-material-ablation: setup-train $(WORLD) data/pairs-chair/split.json data/
 	$(TMT) train material --setting 1 --data data/chair data/table data/bed --out runs/material-setting1 --preset cpu --threads 1 --steps 1500
 	$(TMT) train material --setting 2 --data data/chair data/table data/bed --out runs/material-setting2 --preset cpu --threads 1 --steps 1500
 	$(TMT) train material-finetune --no-consistency --data data/pairs-chair data/pairs-table data/pairs-bed --out runs/material-finetune-nolc --steps 600 --threads 1
+
+ablations: setup-train $(WORLD) data/pairs-chair/split.json  ## measure what the simplifications cost (short matched runs) -> docs/ablations.md (~50 min)
+	$(PY) -m training.ablations material --data data/chair data/table data/bed --steps 500
+	$(PY) -m training.ablations translation --data data/pairs-chair --steps 300
 
 models: models-pose models-material models-translation-chair models-translation-table models-translation-bed models-material-finetune models-segmentation-chair models-segmentation-table models-segmentation-bed  ## retrain every model
 	$(PY) -m training.cards models
