@@ -71,6 +71,6 @@ def load_model(name: str, models_dir: str | Path | None = None, threads: int | N
     options.inter_op_num_threads = 1
     try:
         session = ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
-    except Exception as err:  # onnxruntime raises its own exception types for bad graphs
+    except Exception as err:  # noqa: BLE001 - onnxruntime raises its own, unexported types for bad graphs
         raise ModelError(f"model file {path} could not be loaded by onnxruntime: {err}") from None
     return OnnxModel(name, path, sidecar, _sha256(path), session)

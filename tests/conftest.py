@@ -17,7 +17,7 @@ os.environ.setdefault("TMT_CACHE_DIR", str(REPO / ".cache" / "tmt"))
 def validate_gltf(path: Path) -> dict:
     """Run the Khronos glTF-Validator on ``path``; returns its summary for the file."""
     proc = subprocess.run(
-        ["node", str(REPO / "tools" / "validate_gltf.mjs"), str(path)], capture_output=True, text=True, timeout=120
+        ["node", str(REPO / "tools" / "validate_gltf.mjs"), str(path)], capture_output=True, text=True, timeout=120, check=False
     )
     if not proc.stdout.strip():
         raise AssertionError(f"glTF-Validator produced no report: {proc.stderr}")

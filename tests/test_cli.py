@@ -7,7 +7,7 @@ import sys
 
 
 def _tmt(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "tmt.cli", *args], capture_output=True, text=True, timeout=120)
+    return subprocess.run([sys.executable, "-m", "tmt.cli", *args], capture_output=True, text=True, timeout=120, check=False)
 
 
 def test_help_lists_the_subcommands():

@@ -68,13 +68,15 @@ def bench_models(models_dir: str | Path = "models", runs_dir: str | Path = "runs
         row = {}
         for b in (1, batch):
             feeds = _inputs(models_dir, name, sidecar, b)
-            entry = {"onnxruntime_ms": round(_median(lambda: session.run(None, feeds), repeats) * 1000, 2)}
+            run_ort = lambda s=session, f=feeds: s.run(None, f)
+            entry = {"onnxruntime_ms": round(_median(run_ort, repeats) * 1000, 2)}
             if torch_model is not None:
                 import torch
 
                 args = [torch.from_numpy(v) for v in feeds.values()]
                 with torch.no_grad():
-                    entry["torch_ms"] = round(_median(lambda: torch_model(*args), repeats) * 1000, 2)
+                    run_torch = lambda m=torch_model, a=args: m(*a)
+                    entry["torch_ms"] = round(_median(run_torch, repeats) * 1000, 2)
                 entry["speedup"] = round(entry["torch_ms"] / entry["onnxruntime_ms"], 2)
             row[f"batch_{b}"] = entry
         figures[name] = row

@@ -86,7 +86,7 @@ def test_cli_refuses_a_mismatched_resume(small_build):
     _, out, _ = small_build
     proc = subprocess.run(
         [sys.executable, "-m", "tmt.cli", "data", "build", "--category", "table", "--shapes", "1", "--out", str(out)],
-        capture_output=True, text=True,
+        capture_output=True, text=True, check=False,
     )
     assert proc.returncode == 2
     assert "manifest.json" in proc.stderr and "Traceback" not in proc.stderr

@@ -142,7 +142,7 @@ def _with_nan_vertex(glb: bytes) -> bytes:
 
 
 def _tmt(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "tmt.cli", *args], capture_output=True, text=True, timeout=300)
+    return subprocess.run([sys.executable, "-m", "tmt.cli", *args], capture_output=True, text=True, timeout=300, check=False)
 
 
 def test_cli_writes_glb_report_and_previews(tmp_path):

@@ -37,7 +37,7 @@ print(json.dumps({"a": [a.status, a.error], "b": [b.status, b.error]}))
 
 def test_hard_time_limit_fails_the_job_with_its_reason(redis_server, tmp_path):  # noqa: F811
     env = {**os.environ, "TMT_REDIS_URL": redis_server.url, "TMT_STORAGE_DIR": str(tmp_path), "PYOPENGL_PLATFORM": "egl"}
-    proc = subprocess.run([sys.executable, "-c", SCRIPT], env=env, cwd=REPO, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run([sys.executable, "-c", SCRIPT], env=env, cwd=REPO, capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     assert out["a"][0] == "failed" and out["a"][1]["code"] == "job_timeout" and "hard time limit" in out["a"][1]["message"]

@@ -43,7 +43,7 @@ def compare(mesh: trimesh.Trimesh) -> dict:
     """Both methods on one mesh: seconds, stretch figures, vertex duplication."""
     import xatlas
 
-    out = {"faces": int(len(mesh.faces))}
+    out = {"faces": len(mesh.faces)}
     t = time.perf_counter()
     boxed = box_project_uv(mesh)
     out["box_projection"] = {

@@ -11,6 +11,7 @@ from __future__ import annotations
 import atexit
 import threading
 from dataclasses import dataclass
+from typing import Self
 
 import numpy as np
 import trimesh
@@ -45,7 +46,7 @@ class ViewRender:
         return self.labels > 0
 
 
-_DEFAULT_MATERIAL = dict(baseColorFactor=(0.7, 0.7, 0.7, 1.0), metallicFactor=0.0, roughnessFactor=0.6)
+_DEFAULT_MATERIAL = {"baseColorFactor": (0.7, 0.7, 0.7, 1.0), "metallicFactor": 0.0, "roughnessFactor": 0.6}
 
 
 def _metric_uv_mesh(mesh: trimesh.Trimesh, tile_size_m: float) -> trimesh.Trimesh:
@@ -111,7 +112,7 @@ class ShapeRenderer:
         self._part_nodes = []
         self._materials = {}
 
-    def __enter__(self) -> ShapeRenderer:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -42,7 +42,7 @@ def object_box(mask: np.ndarray, margin: float = MARGIN) -> CropBox:
     extent = max(x_hi - x_lo, y_hi - y_lo)
     side = max(int(np.ceil(extent / (1.0 - 2.0 * margin))), 1)
     cx, cy = (x_lo + x_hi) / 2.0, (y_lo + y_hi) / 2.0
-    return CropBox(int(round(cx - side / 2.0)), int(round(cy - side / 2.0)), side)
+    return CropBox(int(round(cx - side / 2.0)), int(round(cy - side / 2.0)), side)  # noqa: RUF046 - numpy floats
 
 
 def crop_resize(image: np.ndarray, box: CropBox, size: int, *, nearest: bool = False, fill=0) -> np.ndarray:
