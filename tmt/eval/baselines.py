@@ -13,6 +13,8 @@ they differ from our method only in how the photo's regions are matched to the p
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 from scipy import ndimage
@@ -65,22 +67,35 @@ def _photo_at(inference: Inference) -> tuple[np.ndarray, np.ndarray, int]:
     return resize_rgb(inference.prepared.rgb, size), resize_mask(inference.prepared.mask, size), size
 
 
-def photoshape(pipeline: TransferPipeline, inference: Inference) -> tuple[list[int], np.ndarray]:
-    """Material id per part, and the aligned part map (the photo's layout)."""
-    assignments, aligned = _photoshape_assign(pipeline, inference, {})
-    return [a.material_id for a in assignments], aligned
+@dataclass
+class Alignment:
+    """PhotoShape's alignment: the aligned part map (photo layout, -1 = background) and the material
+    predictions on each part's aligned region, computed once and shared by both baselines."""
+
+    parts: np.ndarray
+    by_part: dict[int, list[RegionPrediction]]
 
 
-def _photoshape_assign(pipeline, inference: Inference, exemplar_regions: dict):
+def align(pipeline: TransferPipeline, inference: Inference) -> Alignment:
     rgb, mask, size = _photo_at(inference)
     proj_parts = resize_mask(inference.projection.parts + 1, size, keep_values=True) - 1
     aligned = align_parts(proj_parts, mask)
-    shape = inference.shape
-    present = [i for i in range(len(shape.parts)) if (aligned == i).sum() >= MIN_REGION_PX]
+    present = [i for i in range(len(inference.shape.parts)) if (aligned == i).sum() >= MIN_REGION_PX]
     probs = predict_regions(pipeline.model(EXEMPLAR_PREDICTOR), rgb, mask, [aligned == i for i in present])
-    by_part = {i: [RegionPrediction(p, int((aligned == i).sum()))] for i, p in zip(present, probs)}
+    return Alignment(
+        aligned, {i: [RegionPrediction(p, int((aligned == i).sum()))] for i, p in zip(present, probs)}
+    )
+
+
+def _assign(inference: Inference, alignment: Alignment, exemplar_regions: dict) -> list[int]:
+    shape = inference.shape
     parts = [(p.name, p.label) for p in shape.parts]
-    return assign_parts(shape.category, parts, exemplar_regions, by_part), aligned
+    return [a.material_id for a in assign_parts(shape.category, parts, exemplar_regions, alignment.by_part)]
+
+
+def photoshape(inference: Inference, alignment: Alignment) -> list[int]:
+    """Material id per part: each part from its aligned region."""
+    return _assign(inference, alignment, {})
 
 
 def segment_photo(model: OnnxModel, inference: Inference) -> np.ndarray:
@@ -95,7 +110,7 @@ def segment_photo(model: OnnxModel, inference: Inference) -> np.ndarray:
 
 
 def photoshape_plus(
-    pipeline: TransferPipeline, inference: Inference, seg_model: OnnxModel
+    pipeline: TransferPipeline, inference: Inference, seg_model: OnnxModel, alignment: Alignment
 ) -> tuple[list[int], np.ndarray]:
     """Material id per part, and the predicted segmentation of the photo."""
     rgb, mask, _ = _photo_at(inference)
@@ -106,5 +121,4 @@ def photoshape_plus(
     regions = {
         vocab.path_of(v): [RegionPrediction(p, int((labels == v).sum()))] for v, p in zip(found, probs)
     }
-    assignments, _ = _photoshape_assign(pipeline, inference, regions)
-    return [a.material_id for a in assignments], labels
+    return _assign(inference, alignment, regions), labels

@@ -21,7 +21,7 @@ from services.models import ModelError, load_model
 from services.oversegment import material_regions
 from services.pipeline import TransferOptions, TransferPipeline, resize_mask, resize_rgb
 from services.predict import predict_regions
-from tmt.eval.baselines import MIN_REGION_PX, photoshape, photoshape_plus
+from tmt.eval.baselines import MIN_REGION_PX, align, photoshape, photoshape_plus
 from tmt.eval.benchmark import camera_from
 from tmt.eval.metrics import lab_distance, over_white, part_scores, rig_from_json
 from tmt.labels import vocabulary
@@ -126,12 +126,15 @@ class Evaluator:
         truth = [p["material_id"] if p["source"] == "label" else None for p in target]
         assigned = {
             "ours": [a.material_id for a in inference.assignments],
-            "photoshape": photoshape(self.pipeline, inference)[0],
         }
+        alignment = align(self.pipeline, inference)
+        assigned["photoshape"] = photoshape(inference, alignment)
         seg_model = self.model(f"segmentation_{category}")
         segmentation = None
         if seg_model is not None:
-            assigned["photoshape_plus"], segmentation = photoshape_plus(self.pipeline, inference, seg_model)
+            assigned["photoshape_plus"], segmentation = photoshape_plus(
+                self.pipeline, inference, seg_model, alignment
+            )
         camera, rig = camera_from(record), rig_from_json(record["light_rig"])
         result.renders["truth"], result.mask = self._render(shape, truth_all, camera, rig)
         for method, ids in assigned.items():
@@ -148,7 +151,9 @@ class Evaluator:
         full_labels = np.array(Image.open(pair_dir / "photo_labels.png"))
         true_labels = crop_resize(full_labels, inference.prepared.box, size, nearest=True)
         label_material = {vocab.id_of(p["label"]): p["material_id"] for p in record["exemplar"]["parts"]}
-        material_map = np.vectorize(lambda v: label_material.get(int(v), -1))(true_labels)
+        lookup = np.full(256, -1, np.int64)  # label id -> the exemplar's material (-1: none)
+        lookup[list(label_material)] = list(label_material.values())
+        material_map = lookup[true_labels]
 
         # Table 1: the material network on the exemplar's true part regions (the part's own material).
         present = [int(v) for v in np.unique(true_labels) if v and (true_labels == v).sum() >= MIN_REGION_PX]
@@ -171,17 +176,17 @@ class Evaluator:
         proj_parts = resize_mask(inference.projection.parts + 1, size, keep_values=True) - 1
         visible = [i for i in range(len(shape.parts)) if (proj_parts == i).sum() >= MIN_REGION_PX]
         pr_masks, pr_truth = [proj_parts == i for i in visible], [truth_all[i] for i in visible]
+        pair_inputs = {
+            "exemplar_pair": (rgb, mask, ex_masks, ex_truth),
+            "projection_pair": (inference.translation.color, proj_parts >= 0, pr_masks, pr_truth),
+        }
         for pair, rows in TABLE2.items():
+            image, object_mask, region_masks_2, truth_2 = pair_inputs[pair]
             result.table2[pair] = {}
             for row, stem in rows.items():
-                if pair == "exemplar_pair":
-                    ids = self._predict_ids(stem, rgb, mask, ex_masks)
-                    truth_row = ex_truth
-                else:
-                    ids = self._predict_ids(stem, inference.translation.color, proj_parts >= 0, pr_masks)
-                    truth_row = pr_truth
+                ids = self._predict_ids(stem, image, object_mask, region_masks_2)
                 if ids is not None:
-                    result.table2[pair][row] = self._score(ids, truth_row)
+                    result.table2[pair][row] = self._score(ids, truth_2)
 
         # Diagnostics for the failure analysis.
         seg = inference.translation.segmentation
