@@ -7,22 +7,32 @@ load those hops, each waiting for the GIL, were most of a submission's p99 (``tm
 
 from __future__ import annotations
 
+import asyncio
 import hashlib
 import hmac
+import weakref
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Annotated
 
 import redis
 from celery import Celery
-from fastapi import Depends, Header
+from fastapi import Depends, Header, Request
 
 from api.errors import ApiError
 from api.jobs import JobStore, connect
+from api.jobs_async import AsyncJobStore, JobEvents, connect_async
 from api.queue import producer
 from api.storage import Storage
 from api.storage import get_storage as _storage_for
-from tmt.settings import Settings, get_settings
+from tmt.settings import Settings
+
+
+async def get_settings(request: Request) -> Settings:
+    """The settings ``create_app`` was given. Kept on the app rather than set as a dependency override:
+    FastAPI rebuilds an override's dependency graph on every request, which was a third of a poll's CPU."""
+    return request.app.state.settings
+
 
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 
@@ -45,6 +55,42 @@ async def get_store(settings: SettingsDep, client: RedisDep) -> JobStore:
 
 
 StoreDep = Annotated[JobStore, Depends(get_store)]
+
+# asyncio clients belong to the event loop they were made in (the server's one; each TestClient's own)
+_per_loop: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _loop_local(key: tuple, make):
+    made = _per_loop.setdefault(asyncio.get_running_loop(), {})
+    if key not in made:
+        made[key] = make()
+    return made[key]
+
+
+async def get_async_store(settings: SettingsDep) -> AsyncJobStore:
+    def make() -> AsyncJobStore:
+        return AsyncJobStore(connect_async(settings.redis_url), settings.job_ttl_s)
+
+    return _loop_local(("store", settings.redis_url, settings.job_ttl_s), make)
+
+
+AsyncStoreDep = Annotated[AsyncJobStore, Depends(get_async_store)]
+
+
+async def get_events(settings: SettingsDep) -> JobEvents:
+    return _loop_local(("events", settings.redis_url), lambda: JobEvents(settings.redis_url))
+
+
+EventsDep = Annotated[JobEvents, Depends(get_events)]
+
+
+async def close_loop_clients() -> None:
+    """At shutdown: stop this loop's event listeners and close its connections."""
+    for made in _per_loop.pop(asyncio.get_running_loop(), {}).values():
+        if isinstance(made, JobEvents):
+            await made.close()
+        else:
+            await made.r.aclose()
 
 
 async def get_storage(settings: SettingsDep) -> Storage:

@@ -19,6 +19,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from kombu.exceptions import OperationalError as BrokerError
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 log = logging.getLogger("tmt.api")
 
@@ -70,25 +71,57 @@ def request_id(request: Request) -> str:
     return getattr(request.state, "request_id", None) or "-"
 
 
-def install(app: FastAPI) -> None:
-    @app.middleware("http")
-    async def _request_id(request: Request, call_next):
-        rid = request.headers.get("x-request-id") or uuid.uuid4().hex
-        request.state.request_id = rid[:64]
+class RequestContext:
+    """ASGI middleware: a request id on every request (``X-Request-ID``, kept from the caller's when sent),
+    the app's own time in ``Server-Timing`` (so a client can tell server time from network and client-side
+    waits), and a JSON 500 with the id, never a traceback, for what no handler caught.
+
+    Plain ASGI rather than ``@app.middleware("http")``: Starlette's ``BaseHTTPMiddleware`` runs every
+    request through an extra task and memory stream, which under load cost more than the route itself.
+    """
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        sent = dict(scope.get("headers") or ()).get(b"x-request-id", b"").decode("latin-1")
+        rid = (sent or uuid.uuid4().hex)[:64]
+        scope.setdefault("state", {})["request_id"] = rid
         started = time.perf_counter()
+        response_started = False
+
+        async def send_with_headers(message: Message) -> None:
+            nonlocal response_started
+            if message["type"] == "http.response.start":
+                response_started = True
+                app = f"app;dur={(time.perf_counter() - started) * 1000:.1f}".encode()
+                headers = [(k, v) for k, v in message.get("headers", ()) if k.lower() != b"x-request-id"]
+                timing = [v for k, v in headers if k.lower() == b"server-timing"]
+                headers = [(k, v) for k, v in headers if k.lower() != b"server-timing"]
+                headers.append((b"x-request-id", rid.encode("latin-1", "replace")))
+                headers.append((b"server-timing", b", ".join([app, *timing])))
+                message = {**message, "headers": headers}
+            await send(message)
+
         try:
-            response = await call_next(request)
+            await self.app(scope, receive, send_with_headers)
         except Exception:  # what no handler caught: log with the id, answer without the traceback
-            log.exception("unhandled error in %s %s [request %s]", request.method, request.url.path, rid)
+            log.exception(
+                "unhandled error in %s %s [request %s]", scope.get("method"), scope.get("path"), rid
+            )
+            if response_started:
+                raise  # too late for an error body; the server closes the connection
             response = error_response(
                 500, "internal_error", f"an internal error occurred; quote request id {rid} when reporting it"
             )
-        response.headers["X-Request-ID"] = request.state.request_id
-        # The app's own time, so a client can tell server time from network and client-side waits.
-        app = f"app;dur={(time.perf_counter() - started) * 1000:.1f}"
-        phases = response.headers.get("server-timing")
-        response.headers["Server-Timing"] = f"{app}, {phases}" if phases else app
-        return response
+            await response(scope, receive, send_with_headers)
+
+
+def install(app: FastAPI) -> None:
+    app.add_middleware(RequestContext)
 
     @app.exception_handler(ApiError)
     async def _api_error(request: Request, exc: ApiError):

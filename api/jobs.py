@@ -9,12 +9,15 @@ Keys (all under ``tmt:``):
 - ``expiry``: a sorted set of ``<tenant>/<id>`` by the time a finished job expires (the sweep removes them).
 - ``metrics:jobs``, ``metrics:stages``: counters for ``/metrics``.
 - ``worker:<host>:<pid>``: a worker process's heartbeat (with its model hashes), a TTL key.
+- ``events:<id>``: a pub/sub channel; every change of the record publishes its status there, so a
+  request waiting on the job (``GET /transfer/{id}?wait=``, the event stream) wakes at once.
 
 Status changes go through one Lua script that checks the current status first, so a canceled job
 is never flipped back to running or succeeded by a worker that had not noticed yet, and a re-run of a
 job whose worker was killed (same job id) only rewrites the same fields.
 
-This module imports only redis: the API and the workers both use it.
+This module imports only redis: the API and the workers both use it. The API's hot routes use the
+asyncio twin in ``api.jobs_async``, built from the same scripts and requests.
 """
 
 from __future__ import annotations
@@ -73,6 +76,7 @@ if new ~= '' and new ~= status then
     redis.call('ZADD', KEYS[4], ARGV[5], ARGV[4])
   end
 end
+redis.call('PUBLISH', 'tmt:events:' .. ARGV[3], redis.call('HGET', KEYS[1], 'status'))
 return 'ok'
 """
 
@@ -147,25 +151,98 @@ def connect(url: str, patience_s: float = 0.0) -> redis.Redis:
     )
 
 
+def job_key(job_id: str) -> str:
+    return f"{P}job:{job_id}"
+
+
+def open_key(tenant: str) -> str:
+    return f"{P}tenant:{tenant}:open"
+
+
+def index_key(tenant: str) -> str:
+    return f"{P}tenant:{tenant}:jobs"
+
+
+def events_channel(job_id: str) -> str:
+    return f"{P}events:{job_id}"
+
+
+def create_request(
+    tenant: str,
+    options: dict,
+    inputs: dict,
+    max_open: int,
+    idempotency_key: str | None,
+    fingerprint: str,
+    idem_ttl_s: int,
+) -> tuple[str, list[str], list]:
+    """(new job id, KEYS, ARGV) for the create script; the sync and async stores both send this."""
+    job_id = uuid.uuid4().hex
+    now = time.time()
+    fields = {
+        "id": job_id,
+        "tenant": tenant,
+        "status": "queued",
+        "created_at": repr(now),
+        "updated_at": repr(now),
+        "fraction": "0",
+        "options": json.dumps(options),
+        "inputs": json.dumps(inputs),
+        "attempts": "0",
+        "version": "0",
+    }
+    idem_key = f"{P}idem:{tenant}:{idempotency_key}" if idempotency_key else f"{P}idem:-"
+    argv = [job_id, max_open, int(now * 1000), 1 if idempotency_key else 0, fingerprint, idem_ttl_s]
+    for k, v in fields.items():
+        argv += [k, v]
+    keys = [job_key(job_id), open_key(tenant), index_key(tenant), idem_key, f"{P}metrics:jobs"]
+    return job_id, keys, argv
+
+
+def created_outcome(outcome: str, found: str) -> str:
+    """The create script's answer -> the id of the job the caller gets (a new one, or the earlier one an
+    Idempotency-Key names), or the error."""
+    if outcome == "too_many_open_jobs":
+        raise JobLimitError()
+    if outcome == "idempotency_key_reused":
+        raise IdempotencyConflict(found)
+    return found
+
+
+def transition_request(job: Job, allowed: tuple[str, ...], new: str, ttl_s: float, fields: dict) -> tuple:
+    """(KEYS, ARGV) for the update script."""
+    now = time.time()
+    fields.setdefault("updated_at", repr(now))
+    argv: list = [",".join(("", *allowed, "")), new, job.id, f"{job.tenant}/{job.id}", now + ttl_s]
+    for k, v in fields.items():
+        argv += [k, v]
+    return [job_key(job.id), open_key(job.tenant), f"{P}metrics:jobs", f"{P}expiry"], argv
+
+
+def queue_delete(pipe, job: Job):
+    """Queue a job's removal on a (sync or async) pipeline; waiters on the job wake and find it gone."""
+    pipe.delete(job_key(job.id))
+    pipe.zrem(index_key(job.tenant), job.id)
+    pipe.srem(open_key(job.tenant), job.id)
+    pipe.zrem(f"{P}expiry", f"{job.tenant}/{job.id}")
+    pipe.publish(events_channel(job.id), "deleted")
+    return pipe
+
+
+def job_from_hash(h: dict[str, str], tenant: str | None) -> Job | None:
+    """The job, or None when there is none or it is another tenant's."""
+    if not h:
+        return None
+    job = Job.from_hash(h)
+    return None if tenant is not None and job.tenant != tenant else job
+
+
 class JobStore:
     def __init__(self, client: redis.Redis, job_ttl_s: int = 7 * 24 * 3600) -> None:
         self.r = client
         self.job_ttl_s = job_ttl_s
         self._create = client.register_script(_CREATE)
         self._update = client.register_script(_UPDATE)
-
-    # -- keys
-    @staticmethod
-    def key(job_id: str) -> str:
-        return f"{P}job:{job_id}"
-
-    @staticmethod
-    def _open_key(tenant: str) -> str:
-        return f"{P}tenant:{tenant}:open"
-
-    @staticmethod
-    def _index_key(tenant: str) -> str:
-        return f"{P}tenant:{tenant}:jobs"
 
     # -- the API side
     def create(
@@ -180,65 +257,29 @@ class JobStore:
     ) -> tuple[Job, bool]:
         """Record a new queued job; returns (job, created). With an idempotency key already used for the
         same fingerprint it returns the earlier job and ``created=False``."""
-        job_id = uuid.uuid4().hex
-        now = time.time()
-        fields = {
-            "id": job_id,
-            "tenant": tenant,
-            "status": "queued",
-            "created_at": repr(now),
-            "updated_at": repr(now),
-            "fraction": "0",
-            "options": json.dumps(options),
-            "inputs": json.dumps(inputs),
-            "attempts": "0",
-            "version": "0",
-        }
-        idem_key = f"{P}idem:{tenant}:{idempotency_key}" if idempotency_key else f"{P}idem:-"
-        argv = [job_id, max_open, int(now * 1000), 1 if idempotency_key else 0, fingerprint, self.job_ttl_s]
-        for k, v in fields.items():
-            argv += [k, v]
-        outcome, found = self._create(
-            keys=[
-                self.key(job_id),
-                self._open_key(tenant),
-                self._index_key(tenant),
-                idem_key,
-                f"{P}metrics:jobs",
-            ],
-            args=argv,
+        job_id, keys, argv = create_request(
+            tenant, options, inputs, max_open, idempotency_key, fingerprint, self.job_ttl_s
         )
-        if outcome == "too_many_open_jobs":
-            raise JobLimitError(max_open)
-        if outcome == "idempotency_key_reused":
-            raise IdempotencyConflict(found)
+        found = created_outcome(*self._create(keys=keys, args=argv))
         job = self.get(found)
         assert job is not None
-        return job, outcome == "created"
+        return job, found == job_id
 
     def get(self, job_id: str, tenant: str | None = None) -> Job | None:
         """The job, or None when it does not exist or belongs to another tenant."""
-        h = self.r.hgetall(self.key(job_id))
-        if not h:
-            return None
-        job = Job.from_hash(h)
-        if tenant is not None and job.tenant != tenant:
-            return None
-        return job
+        return job_from_hash(self.r.hgetall(job_key(job_id)), tenant)
 
     def list(self, tenant: str, offset: int = 0, limit: int = 20) -> tuple[list[Job], int]:
         """The tenant's jobs newest first, and how many it has."""
-        index = self._index_key(tenant)
-        ids = self.r.zrevrange(index, offset, offset + limit - 1)
-        total = self.r.zcard(index)
+        ids = self.r.zrevrange(index_key(tenant), offset, offset + limit - 1)
+        total = self.r.zcard(index_key(tenant))
         pipe = self.r.pipeline()
         for job_id in ids:
-            pipe.hgetall(self.key(job_id))
-        jobs = [Job.from_hash(h) for h in pipe.execute() if h]
-        return jobs, total
+            pipe.hgetall(job_key(job_id))
+        return [Job.from_hash(h) for h in pipe.execute() if h], total
 
     def count_open(self, tenant: str) -> int:
-        return self.r.scard(self._open_key(tenant))
+        return self.r.scard(open_key(tenant))
 
     # -- transitions (API and worker)
     def _transition(self, job: Job | str, allowed: tuple[str, ...], new: str = "", **fields) -> str:
@@ -247,20 +288,8 @@ class JobStore:
             if found is None:
                 return "missing"
             job = found
-        now = time.time()
-        fields.setdefault("updated_at", repr(now))
-        argv: list = [
-            ",".join(("", *allowed, "")),
-            new,
-            job.id,
-            f"{job.tenant}/{job.id}",
-            now + self.job_ttl_s,
-        ]
-        for k, v in fields.items():
-            argv += [k, v]
-        return self._update(
-            keys=[self.key(job.id), self._open_key(job.tenant), f"{P}metrics:jobs", f"{P}expiry"], args=argv
-        )
+        keys, argv = transition_request(job, allowed, new, self.job_ttl_s, fields)
+        return self._update(keys=keys, args=argv)
 
     def start(self, job: Job) -> bool:
         """queued -> running (or running -> running for a job whose worker died); False if it ended."""
@@ -293,12 +322,7 @@ class JobStore:
         return self._transition(job, OPEN, "canceled", finished_at=repr(time.time())) == "ok"
 
     def delete(self, job: Job) -> None:
-        pipe = self.r.pipeline()
-        pipe.delete(self.key(job.id))
-        pipe.zrem(self._index_key(job.tenant), job.id)
-        pipe.srem(self._open_key(job.tenant), job.id)
-        pipe.zrem(f"{P}expiry", f"{job.tenant}/{job.id}")
-        pipe.execute()
+        queue_delete(self.r.pipeline(), job).execute()
 
     def expire_due(self, storage, now: float | None = None, batch: int = 500) -> int:
         """Remove finished jobs past their expiry time, record and files; returns how many."""
@@ -308,8 +332,8 @@ class JobStore:
             tenant, job_id = member.split("/", 1)
             storage.delete_job(tenant, job_id)
             pipe = self.r.pipeline()
-            pipe.delete(self.key(job_id))
-            pipe.zrem(self._index_key(tenant), job_id)
+            pipe.delete(job_key(job_id))
+            pipe.zrem(index_key(tenant), job_id)
             pipe.zrem(f"{P}expiry", member)
             pipe.execute()
         return len(due)

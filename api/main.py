@@ -13,7 +13,7 @@ from fastapi.routing import APIRoute
 from fastapi.staticfiles import StaticFiles
 
 from api import errors
-from api.deps import redis_for
+from api.deps import close_loop_clients, redis_for
 from api.jobs import JobStore
 from api.metrics import RequestMetrics
 from api.routes import health, transfer, web
@@ -47,6 +47,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         task.cancel()
         with contextlib.suppress(asyncio.CancelledError):
             await task
+        await close_loop_clients()
 
     app = FastAPI(
         title="TMT",
@@ -54,10 +55,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         summary="Photo-to-shape material transfer: a photo and a segmented GLB in, a PBR-textured GLB out.",
         lifespan=lifespan,
     )
-    async def _settings() -> Settings:  # async: see api.deps
-        return settings
 
-    app.dependency_overrides[get_settings] = _settings
+    app.state.settings = settings  # what api.deps.get_settings gives the routes
     errors.install(app)
     app.add_middleware(RequestMetrics)
     for router in (transfer.router, health.router, web.router):

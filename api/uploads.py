@@ -41,8 +41,8 @@ def check_filename(upload: UploadFile, field: str) -> str:
     return name
 
 
-def read_limited(upload: UploadFile, field: str, max_bytes: int) -> bytes:
-    data = upload.file.read(max_bytes + 1)
+async def read_limited(upload: UploadFile, field: str, max_bytes: int) -> bytes:
+    data = await upload.read(max_bytes + 1)  # from memory, or in a thread once spooled to disk
     if len(data) > max_bytes:
         raise ApiError(
             413, "upload_too_large", f"{field} is larger than the limit of {max_bytes / 1e6:g} MB", field
@@ -62,7 +62,7 @@ def photo_kind(data: bytes) -> str | None:
     return None
 
 
-def check_photo(upload: UploadFile, max_bytes: int, max_pixels: int) -> bytes:
+async def check_photo(upload: UploadFile, max_bytes: int, max_pixels: int) -> bytes:
     declared = (upload.content_type or "").split(";")[0].strip().lower()
     if declared not in PHOTO_TYPES | GENERIC_TYPES:
         raise ApiError(
@@ -71,7 +71,7 @@ def check_photo(upload: UploadFile, max_bytes: int, max_pixels: int) -> bytes:
             f"photo was sent as {declared}; send a JPEG, PNG or WebP image",
             "photo",
         )
-    data = read_limited(upload, "photo", max_bytes)
+    data = await read_limited(upload, "photo", max_bytes)
     kind = photo_kind(data)
     if kind is None:
         raise ApiError(415, "photo_unsupported_format", "photo is not a JPEG, PNG or WebP image", "photo")
@@ -96,13 +96,13 @@ def check_photo(upload: UploadFile, max_bytes: int, max_pixels: int) -> bytes:
     return data
 
 
-def check_shape(upload: UploadFile, max_bytes: int, max_faces: int) -> bytes:
+async def check_shape(upload: UploadFile, max_bytes: int, max_faces: int) -> bytes:
     declared = (upload.content_type or "").split(";")[0].strip().lower()
     if declared not in SHAPE_TYPES | GENERIC_TYPES:
         raise ApiError(
             415, "shape_unsupported_type", f"shape was sent as {declared}; send a binary glTF (.glb)", "shape"
         )
-    data = read_limited(upload, "shape", max_bytes)
+    data = await read_limited(upload, "shape", max_bytes)
     if data[:4] != b"glTF":
         raise ApiError(415, "shape_not_glb", "shape is not a binary glTF (.glb) file", "shape")
     from tmt.errors import InputError

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import functools
 import hashlib
 import json
 import logging
@@ -14,9 +15,10 @@ from fastapi import APIRouter, File, Form, Header, Query, Request, Response, Upl
 from fastapi.responses import StreamingResponse
 from pydantic import ValidationError
 
-from api.deps import CeleryDep, SettingsDep, StorageDep, StoreDep, TenantDep
+from api.deps import AsyncStoreDep, CeleryDep, EventsDep, SettingsDep, StorageDep, StoreDep, TenantDep
 from api.errors import ApiError, not_found, unavailable
 from api.jobs import TERMINAL, IdempotencyConflict, Job, JobLimitError
+from api.jobs_async import AsyncJobStore, JobEvents, wait_until_ended
 from api.queue import TRANSFER_TASK
 from api.schemas import ErrorBody, TransferCreate, TransferPublic, TransfersPublic
 from api.uploads import check_filename, check_photo, check_shape
@@ -25,7 +27,7 @@ from api.webhook import CallbackURLError, check_callback_url
 log = logging.getLogger("tmt.api")
 router = APIRouter(prefix="/transfer", tags=["transfer"])
 ERRORS = {s: {"model": ErrorBody} for s in (400, 401, 404, 409, 413, 415, 422, 429, 503)}
-SSE_POLL_S = 0.25
+MAX_WAIT_S = 30.0  # a long poll answers before common proxy timeouts (60 s)
 MAX_OFFSET = 1_000_000_000  # Redis takes 64-bit ranges; a larger offset would be a 500, not an empty page
 SSE_KEEPALIVE_S = 15.0
 
@@ -52,6 +54,13 @@ def _owned(store, job_id: str, tenant: str) -> Job:
     return job
 
 
+async def _owned_async(store: AsyncJobStore, job_id: str, tenant: str) -> Job:
+    job = await store.get(job_id, tenant)
+    if job is None:
+        raise not_found()
+    return job
+
+
 def _parse_options(raw: str | None, settings) -> TransferCreate:
     try:
         options = TransferCreate.model_validate_json(raw) if raw else TransferCreate()
@@ -68,13 +77,18 @@ def _parse_options(raw: str | None, settings) -> TransferCreate:
     return options
 
 
-def _withdraw(store, storage, job: Job) -> None:
+async def _withdraw(store: AsyncJobStore, storage, job: Job) -> None:
     """Undo a submission that could not be stored or queued: no record, no files, no open-job slot, so no
     queued job waits for inputs or a message that do not exist (and its Idempotency-Key is free again)."""
     try:
-        store.delete(job)
+        await store.delete(job)
     finally:
-        storage.delete_job(job.tenant, job.id)
+        await anyio.to_thread.run_sync(storage.delete_job, job.tenant, job.id)
+
+
+def _store_inputs(storage, job: Job, photo: bytes, shape: bytes) -> None:
+    storage.put(job.tenant, job.id, "input/photo", photo)
+    storage.put(job.tenant, job.id, "input/shape.glb", shape)
 
 
 @router.post(
@@ -83,12 +97,12 @@ def _withdraw(store, storage, job: Job) -> None:
     response_model=TransferPublic,
     responses={**ERRORS, 202: {"description": "queued; Location names the job"}},
 )
-def submit_transfer(
+async def submit_transfer(
     request: Request,
     response: Response,
     tenant: TenantDep,
     settings: SettingsDep,
-    store: StoreDep,
+    store: AsyncStoreDep,
     storage: StorageDep,
     celery: CeleryDep,
     photo: Annotated[UploadFile, File(description="JPEG, PNG or WebP photo of the exemplar")],
@@ -99,6 +113,8 @@ def submit_transfer(
     idempotency_key: Annotated[str | None, Header(max_length=200)] = None,
 ) -> TransferPublic:
     """Submit a photo and a shape; the job runs on a worker."""
+    # In the event loop: the checks are a few milliseconds of parsing, and only the file writes and the
+    # broker's client (both blocking) go to a thread.
     length = int(request.headers.get("content-length") or 0)
     if length > 2 * settings.max_upload_bytes + 1_000_000:
         raise ApiError(413, "upload_too_large", "the request is larger than two uploads at the size limit")
@@ -106,8 +122,8 @@ def submit_transfer(
     opts = _parse_options(options, settings)
     check_filename(photo, "photo")
     check_filename(shape, "shape")
-    photo_bytes = check_photo(photo, settings.max_upload_bytes, settings.max_image_pixels)
-    shape_bytes = check_shape(shape, settings.max_upload_bytes, settings.max_shape_faces)
+    photo_bytes = await check_photo(photo, settings.max_upload_bytes, settings.max_image_pixels)
+    shape_bytes = await check_shape(shape, settings.max_upload_bytes, settings.max_shape_faces)
     clock.lap("checks")
 
     options_dict = opts.model_dump(mode="json")
@@ -118,7 +134,7 @@ def submit_transfer(
     ).hexdigest()
     inputs = {"photo": (photo.filename or "photo")[:200], "shape": (shape.filename or "shape.glb")[:200]}
     try:
-        job, created = store.create(
+        job, created = await store.create(
             tenant.name,
             options=options_dict,
             inputs=inputs,
@@ -143,18 +159,18 @@ def submit_transfer(
         ) from None
     if created:
         try:
-            storage.put(tenant.name, job.id, "input/photo", photo_bytes)
-            storage.put(tenant.name, job.id, "input/shape.glb", shape_bytes)
+            await anyio.to_thread.run_sync(_store_inputs, storage, job, photo_bytes, shape_bytes)
             clock.lap("storage")
         except OSError as err:
-            _withdraw(store, storage, job)
+            await _withdraw(store, storage, job)
             log.warning("storage not writable, job %s withdrawn: %s", job.id, err)
             raise unavailable("storage_unavailable", "the artifact storage", err.strerror) from None
         try:
-            celery.send_task(TRANSFER_TASK, args=[job.id], task_id=job.id)
+            send = functools.partial(celery.send_task, TRANSFER_TASK, args=[job.id], task_id=job.id)
+            await anyio.to_thread.run_sync(send)
             clock.lap("queue")
         except Exception:
-            _withdraw(store, storage, job)
+            await _withdraw(store, storage, job)
             raise  # the handlers answer 503 queue_unavailable for the broker, 500 for anything else
         log.info("job %s queued for tenant %s", job.id, tenant.name)
     else:
@@ -165,24 +181,42 @@ def submit_transfer(
 
 
 @router.get("", response_model=TransfersPublic, responses=ERRORS)
-def list_transfers(
+async def list_transfers(
     tenant: TenantDep,
-    store: StoreDep,
+    store: AsyncStoreDep,
     settings: SettingsDep,
     offset: Annotated[int, Query(ge=0, le=MAX_OFFSET)] = 0,
     limit: Annotated[int, Query(ge=1, le=100)] = 20,
 ) -> TransfersPublic:
     """List the caller's jobs, newest first."""
-    jobs, total = store.list(tenant.name, offset, min(limit, settings.page_size_max))
+    jobs, total = await store.list(tenant.name, offset, min(limit, settings.page_size_max))
     return TransfersPublic(
         data=[TransferPublic.from_job(j) for j in jobs], count=total, offset=offset, limit=limit
     )
 
 
 @router.get("/{job_id}", response_model=TransferPublic, responses=ERRORS)
-def get_transfer(job_id: str, tenant: TenantDep, store: StoreDep) -> TransferPublic:
+async def get_transfer(
+    job_id: str,
+    tenant: TenantDep,
+    store: AsyncStoreDep,
+    events: EventsDep,
+    wait: Annotated[
+        float,
+        Query(
+            ge=0,
+            le=MAX_WAIT_S,
+            description="long poll: answer once the job has ended, or after this many seconds at most",
+        ),
+    ] = 0,
+) -> TransferPublic:
     """A job's status, progress, error and result links."""
-    return TransferPublic.from_job(_owned(store, job_id, tenant.name))
+    job = await _owned_async(store, job_id, tenant.name)
+    if wait > 0 and job.status not in TERMINAL:
+        job = await wait_until_ended(store, events, job_id, tenant.name, wait)
+        if job is None:  # deleted while we waited
+            raise not_found()
+    return TransferPublic.from_job(job)
 
 
 @router.get(
@@ -190,33 +224,39 @@ def get_transfer(job_id: str, tenant: TenantDep, store: StoreDep) -> TransferPub
     responses={**ERRORS, 200: {"content": {"text/event-stream": {}}, "description": "status events"}},
 )
 async def transfer_events(
-    job_id: str, request: Request, tenant: TenantDep, store: StoreDep
+    job_id: str, request: Request, tenant: TenantDep, store: AsyncStoreDep, events: EventsDep
 ) -> StreamingResponse:
     """A server-sent-events stream of the job's status until it ends."""
-    job = await anyio.to_thread.run_sync(_owned, store, job_id, tenant.name)
+    await _owned_async(store, job_id, tenant.name)
+    return StreamingResponse(
+        _status_stream(store, events, job_id, tenant.name, request),
+        media_type="text/event-stream",
+        headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"},
+    )
 
-    async def stream():
-        current: Job | None = job
-        version, quiet = -1, 0.0
-        while current is not None:
+
+async def _status_stream(store: AsyncJobStore, events: JobEvents, job_id: str, tenant: str, request: Request):
+    """An event per version of the record, woken by the job's pub/sub channel; a comment line keeps a
+    quiet connection open through proxies."""
+    version = -1
+    async with events.watch(job_id) as changed:
+        while True:
+            changed.clear()  # before the read: a change during it sets the event again
+            current = await store.get(job_id, tenant)
+            if current is None:
+                yield 'event: gone\ndata: {"status": "deleted"}\n\n'
+                return
             if current.version != version:
-                version, quiet = current.version, 0.0
-                data = TransferPublic.from_job(current).model_dump_json()
-                yield f"id: {version}\nevent: status\ndata: {data}\n\n"
+                version = current.version
+                yield f"id: {version}\nevent: status\ndata: {TransferPublic.from_job(current).model_dump_json()}\n\n"
                 if current.status in TERMINAL:
                     return
-            elif quiet >= SSE_KEEPALIVE_S:
-                quiet = 0.0
-                yield ": keep-alive\n\n"
             if await request.is_disconnected():
                 return
-            await asyncio.sleep(SSE_POLL_S)
-            quiet += SSE_POLL_S
-            current = await anyio.to_thread.run_sync(store.get, job_id, tenant.name)
-        yield 'event: gone\ndata: {"status": "deleted"}\n\n'
-
-    headers = {"Cache-Control": "no-cache", "X-Accel-Buffering": "no"}
-    return StreamingResponse(stream(), media_type="text/event-stream", headers=headers)
+            try:
+                await asyncio.wait_for(changed.wait(), SSE_KEEPALIVE_S)
+            except TimeoutError:
+                yield ": keep-alive\n\n"
 
 
 def _artifact(store, storage, job_id: str, tenant: str, name: str, media_type: str) -> Response:

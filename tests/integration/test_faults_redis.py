@@ -13,6 +13,8 @@ away, even when they fail half-way.
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
+from datetime import datetime
 
 import httpx
 import pytest
@@ -79,6 +81,32 @@ def test_worker_rides_out_a_redis_restart_mid_job(aof_stack):
         after = wait_job(c, c.post("/transfer", files=sample_files()).json()["id"], timeout=60)
         assert after["status"] == "succeeded" and after["attempts"] == 1
         assert s.worker.poll() is None
+
+
+def test_long_poll_through_a_redis_restart(aof_stack):
+    """A long poll in flight when Redis dies answers 503 at once rather than hanging for its wait; once
+    Redis is back, the API's event listener has reconnected by itself and a long poll is woken the moment
+    the job ends."""
+    s = aof_stack
+    with s.client("key-a") as c:
+        s.stop_worker()
+        job = c.post("/transfer", files=sample_files()).json()
+        with ThreadPoolExecutor(1) as pool:
+            waiting = pool.submit(c.get, f"/transfer/{job['id']}", params={"wait": 25})
+            time.sleep(0.5)
+            s.redis.stop(kill=True)
+            lost = time.monotonic()
+            r = waiting.result(timeout=40)
+        _assert_unavailable(r)
+        assert time.monotonic() - lost < 5
+        s.redis.start()
+        s.start_worker()
+        done = c.get(f"/transfer/{job['id']}", params={"wait": 25}, timeout=40).json()
+        if done["status"] != "succeeded":  # a slow first job: one more wait
+            done = c.get(f"/transfer/{job['id']}", params={"wait": 25}, timeout=40).json()
+        assert done["status"] == "succeeded", done
+        # Answered within a moment of the job's end: by its event, not the 5 s re-read.
+        assert time.time() - datetime.fromisoformat(done["finished_at"]).timestamp() < 2.0
 
 
 def test_broker_unreachable_at_submit_is_a_503_and_leaves_no_job(stack, tmp_path):

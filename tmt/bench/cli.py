@@ -222,6 +222,8 @@ def _bench_load(args: argparse.Namespace) -> int:
         args.api_processes,
         args.nice,
         args.client_processes,
+        args.wait,
+        args.ramp,
     )
     _write(args.json, figures)
     return 0 if all(f["errors"] == 0 for f in figures["layouts"].values()) else 1
@@ -291,6 +293,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     load.add_argument("--clients", type=int, default=50, help="concurrent clients (submit, poll, repeat)")
     load.add_argument("--layouts", nargs="+", default=["1x1", "2x1", "1x2"], help="PROCESSESxCONCURRENCY")
     load.add_argument("--poll", type=float, default=1.0, help="client poll interval, seconds")
+    load.add_argument("--wait", type=float, default=0.0, help="long-poll instead: GET /transfer/{id}?wait=SECONDS")
+    load.add_argument("--ramp", type=float, default=1.0, help="start the clients spread over this many seconds")
     load.add_argument("--previews", action="store_true", help="render previews too (default: pipeline only)")
     load.add_argument("--api-processes", type=int, default=1, help="uvicorn processes (tmt serve --workers)")
     load.add_argument("--nice", type=int, default=0, help="run the workers at this nice level")

@@ -2,9 +2,12 @@
 
 For each layout (``1x1``: one worker process with one pool process; ``2x1``: two processes; ``1x2``: one
 process with two) a fresh service (redis-server, ``tmt serve``, the workers) is started, warmed up with a
-job per pool process, then ``clients`` threads each submit a job, poll it until it ends, and submit the
-next, until ``jobs`` jobs in all have ended (a closed loop: the queue holds at most ``clients`` jobs, the
-workers are saturated throughout). Measured: submit latency (client side, the whole POST with its
+job per pool process and ``clients`` submissions at once (canceled: they grow the API's connection pools),
+then ``clients`` threads each submit a job, poll it until it ends, and submit the next, until ``jobs`` jobs
+in all have ended (a closed loop: the queue holds at most ``clients`` jobs, the workers are saturated
+throughout). Clients poll every ``poll_s`` seconds, or long-poll (``GET /transfer/{id}?wait=``, answered
+when the job ends) with ``wait_s``; they start spread over ``ramp_s`` seconds, as independent clients
+would, rather than all in the same millisecond. Measured: submit latency (client side, the whole POST with its
 uploads), end-to-end job latency (the job's own created -> finished timestamps), throughput, errors,
 the workers' peak memory (process trees, sampled), and the CPU the machine spent, ours and others'.
 """
@@ -44,8 +47,8 @@ def _server_timing(header: str) -> dict[str, float]:
 
 
 class _Clients:
-    def __init__(self, url: str, jobs: int, poll_s: float, previews: bool) -> None:
-        self.url, self.jobs, self.poll_s = url, jobs, poll_s
+    def __init__(self, url: str, jobs: int, poll_s: float, previews: bool, wait_s: float = 0.0) -> None:
+        self.url, self.jobs, self.poll_s, self.wait_s = url, jobs, poll_s, wait_s
         self.options = json.dumps({"previews": previews})
         self.files = {
             "photo": ("exemplar.jpg", (SAMPLES / "exemplar.jpg").read_bytes(), "image/jpeg"),
@@ -67,10 +70,15 @@ class _Clients:
             self.next += 1
             return True
 
-    def run_one_client(self) -> None:
+    def run_one_client(self, delay_s: float = 0.0, ready: threading.Barrier | None = None) -> None:
         import httpx
 
+        # Every client is made before any submits: making one (its TLS context) holds this process's GIL
+        # for tens of milliseconds, which sibling threads' timed requests would otherwise wait out.
         with httpx.Client(base_url=self.url, headers={"Authorization": f"Bearer {KEY}"}, timeout=60) as c:
+            if ready is not None:
+                ready.wait()
+            time.sleep(delay_s)
             while self._take():
                 try:
                     self._one(c)
@@ -95,8 +103,11 @@ class _Clients:
             return
         job_id = r.json()["id"]
         while True:
-            time.sleep(self.poll_s)
-            job = c.get(f"/transfer/{job_id}").json()
+            if self.wait_s > 0:
+                job = c.get(f"/transfer/{job_id}", params={"wait": self.wait_s}).json()
+            else:
+                time.sleep(self.poll_s)
+                job = c.get(f"/transfer/{job_id}").json()
             if job["status"] in ("succeeded", "failed", "canceled"):
                 break
         with self.lock:
@@ -108,10 +119,14 @@ class _Clients:
             self.spans.append((created, finished))
 
 
-def _client_process(url: str, jobs: int, clients: int, poll_s: float, previews: bool) -> dict:
-    """One process of client threads; returns its samples (lists pickle back to the parent)."""
-    load = _Clients(url, jobs, poll_s, previews)
-    threads = [threading.Thread(target=load.run_one_client) for _ in range(clients)]
+def _client_process(
+    url: str, jobs: int, delays: list[float], poll_s: float, previews: bool, wait_s: float
+) -> dict:
+    """One process of client threads, one per start delay; returns its samples (lists pickle back to the
+    parent)."""
+    load = _Clients(url, jobs, poll_s, previews, wait_s)
+    ready = threading.Barrier(len(delays))
+    threads = [threading.Thread(target=load.run_one_client, args=(d, ready)) for d in delays]
     for t in threads:
         t.start()
     for t in threads:
@@ -120,16 +135,26 @@ def _client_process(url: str, jobs: int, clients: int, poll_s: float, previews: 
     return {k: getattr(load, k) for k in keys} | {"phases": load.phases}
 
 
-def _run_clients(url: str, jobs: int, clients: int, poll_s: float, previews: bool, processes: int) -> _Clients:
+def _run_clients(
+    url: str,
+    jobs: int,
+    clients: int,
+    poll_s: float,
+    previews: bool,
+    processes: int,
+    wait_s: float,
+    ramp_s: float,
+) -> _Clients:
     """``clients`` threads spread over ``processes`` processes (client threads in one process wait for
-    one another's GIL, which the client-side submit latency would count), their samples merged."""
+    one another's GIL, which the client-side submit latency would count), their samples merged. Client
+    ``i`` starts after ``ramp_s * i / clients`` seconds."""
     import multiprocessing
 
     shares = [(jobs * (i + 1)) // processes - (jobs * i) // processes for i in range(processes)]
-    threads = [(clients * (i + 1)) // processes - (clients * i) // processes for i in range(processes)]
+    delays = [[ramp_s * i / clients for i in range(p, clients, processes)] or [0.0] for p in range(processes)]
     with multiprocessing.get_context("fork").Pool(processes) as pool:
         parts = pool.starmap(
-            _client_process, [(url, j, max(t, 1), poll_s, previews) for j, t in zip(shares, threads)]
+            _client_process, [(url, j, d, poll_s, previews, wait_s) for j, d in zip(shares, delays)]
         )
     merged = _Clients(url, jobs, poll_s, previews)
     for part in parts:
@@ -138,6 +163,24 @@ def _run_clients(url: str, jobs: int, clients: int, poll_s: float, previews: boo
         for key, values in part.items():
             getattr(merged, key).extend(tuple(v) if key == "spans" else v for v in values)
     return merged
+
+
+def _warm_api(url: str, clients: int, previews: bool) -> None:
+    """``clients`` submissions at once, then each canceled: the API's connection pools and thread pool
+    grow to the load's concurrency before it is measured, as a server under steady load has them."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    import httpx
+
+    warm = _Clients(url, clients, 0.1, previews)
+    headers = {"Authorization": f"Bearer {KEY}"}
+    with httpx.Client(base_url=url, headers=headers, timeout=60) as c, ThreadPoolExecutor(clients) as pool:
+
+        def submit(_):
+            return c.post("/transfer", files=warm.files, data={"options": warm.options})
+
+        ids = [r.json()["id"] for r in pool.map(submit, range(clients)) if r.status_code == 202]
+        list(pool.map(lambda job_id: c.delete(f"/transfer/{job_id}"), ids))
 
 
 def run_layout(
@@ -149,6 +192,8 @@ def run_layout(
     api_processes: int,
     nice: int,
     client_processes: int = 1,
+    wait_s: float = 0.0,
+    ramp_s: float = 1.0,
 ) -> dict:
     import httpx
 
@@ -164,6 +209,7 @@ def run_layout(
             t.start()
         for t in threads:
             t.join()
+        _warm_api(service.url, clients, previews)
         peak = [service.workers_rss_mb()]
         stop = threading.Event()
 
@@ -174,7 +220,7 @@ def run_layout(
         sampler = threading.Thread(target=sample, daemon=True)
         sampler.start()
         meter, started = CpuMeter(), time.perf_counter()
-        load = _run_clients(service.url, jobs, clients, poll_s, previews, client_processes)
+        load = _run_clients(service.url, jobs, clients, poll_s, previews, client_processes, wait_s, ramp_s)
         wall = time.perf_counter() - started
         cpu = meter.read()
         stop.set()
@@ -203,7 +249,8 @@ def run_layout(
             "p99": percentile_ms(load.submit_server_s, 99),
         },
         "submit_phases_ms": {
-            phase: {"p50": percentile_ms(v, 50), "p99": percentile_ms(v, 99)} for phase, v in load.phases.items()
+            phase: {"p50": percentile_ms(v, 50), "p99": percentile_ms(v, 99)}
+            for phase, v in load.phases.items()
         },
         "end_to_end_ms": {"p50": percentile_ms(load.e2e_s, 50), "p95": percentile_ms(load.e2e_s, 95)},
         "jobs_per_minute": round(60.0 * len(load.e2e_s) / span, 1) if span > 0 else None,
@@ -232,12 +279,16 @@ def bench_load(
     api_processes: int = 1,
     nice: int = 0,
     client_processes: int = 1,
+    wait_s: float = 0.0,
+    ramp_s: float = 1.0,
 ) -> dict:
     figures: dict = {
         "command": " ".join(["tmt", "bench", *sys.argv[2:]]) if len(sys.argv) > 2 else "tmt bench load",
         "machine_before": cpu_context(),
         "settings": {
-            "poll_s": poll_s,
+            "poll_s": None if wait_s > 0 else poll_s,
+            "long_poll_wait_s": wait_s or None,
+            "ramp_s": ramp_s,
             "previews": previews,
             "api_processes": api_processes,
             "worker_nice": nice,
@@ -248,7 +299,7 @@ def bench_load(
     }
     for layout in layouts:
         figures["layouts"][layout] = run_layout(
-            layout, jobs, clients, poll_s, previews, api_processes, nice, client_processes
+            layout, jobs, clients, poll_s, previews, api_processes, nice, client_processes, wait_s, ramp_s
         )
     base = figures["layouts"].get("1x1")
     if base and base["jobs_per_minute"]:

@@ -316,7 +316,8 @@ def _node_matrix(d: _Doc, node: dict[str, Any], i: int) -> np.ndarray:
         s = np.asarray(node.get("scale", (1, 1, 1)), dtype=np.float64)
         if t.shape != (3,) or q.shape != (4,) or s.shape != (3,):
             raise d.fail("shape_corrupt", f"nodes[{i}] has a malformed translation/rotation/scale")
-        m = trimesh.transformations.quaternion_matrix(q[[3, 0, 1, 2]])  # wxyz
+        # Most part nodes carry no rotation: skip the quaternion (it was most of an upload check's time).
+        m = trimesh.transformations.quaternion_matrix(q[[3, 0, 1, 2]]) if "rotation" in node else np.eye(4)
         m[:3, :3] = m[:3, :3] * s[None, :]
         m[:3, 3] = t
     if not np.isfinite(m).all():

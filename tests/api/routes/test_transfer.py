@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import time
+from concurrent.futures import ThreadPoolExecutor
+
 from tests.integration.stack import sample_files
 
 
@@ -70,12 +73,12 @@ def test_upload_limit_is_per_file(client):
 
 
 def test_unexpected_fault_is_500_without_traceback(client):
-    from api.deps import get_store
+    from api.deps import get_async_store
 
     def broken():
         raise RuntimeError("secret internals")
 
-    client.app.dependency_overrides[get_store] = broken
+    client.app.dependency_overrides[get_async_store] = broken
     r = client.get("/transfer/x", headers={"X-Request-ID": "req-123"})
     assert r.status_code == 500 and r.headers["X-Request-ID"] == "req-123"
     assert r.json()["error"]["code"] == "internal_error" and "req-123" in r.json()["error"]["message"]
@@ -90,3 +93,51 @@ def test_openapi_documents_the_routes(client):
     assert spec["paths"]["/transfer"]["post"]["summary"].startswith("Submit a photo")
     assert client.get("/vendor/model-viewer.min.js").status_code == 200
     assert "<model-viewer" in client.get("/").text
+
+
+def test_long_poll_answers_with_the_job_as_it_is_when_the_wait_runs_out(client):
+    job = client.post("/transfer", files=sample_files()).json()  # no worker: it stays queued
+    started = time.monotonic()
+    r = client.get(f"/transfer/{job['id']}", params={"wait": 1.5})
+    took = time.monotonic() - started
+    assert r.status_code == 200 and r.json()["status"] == "queued"
+    assert 1.4 <= took < 4.0
+
+
+def test_long_poll_wakes_when_the_job_ends(client):
+    """A cancel in the middle of a 20 s wait answers the waiting request within about a second: woken by
+    the job's pub/sub channel, not by the 5 s re-read."""
+    job = client.post("/transfer", files=sample_files()).json()
+    with ThreadPoolExecutor(1) as pool:
+        started = time.monotonic()
+        waiting = pool.submit(client.get, f"/transfer/{job['id']}", params={"wait": 20})
+        time.sleep(0.5)
+        assert client.delete(f"/transfer/{job['id']}").json()["status"] == "canceled"
+        r = waiting.result(timeout=30)
+        took = time.monotonic() - started
+    assert r.status_code == 200 and r.json()["status"] == "canceled"
+    assert took < 2.5, took
+
+
+def test_long_poll_on_a_job_withdrawn_meanwhile_is_404(client, settings, redis_server):
+    """A submission withdrawn (its files could not be stored) while someone waits on it: the wait ends with
+    a 404 at once, woken by the removal."""
+    from api.jobs import JobStore
+
+    job = client.post("/transfer", files=sample_files()).json()
+    store = JobStore(redis_server.client, settings.job_ttl_s)
+    with ThreadPoolExecutor(1) as pool:
+        started = time.monotonic()
+        waiting = pool.submit(client.get, f"/transfer/{job['id']}", params={"wait": 20})
+        time.sleep(0.5)
+        store.delete(store.get(job["id"]))
+        r = waiting.result(timeout=30)
+    assert r.status_code == 404 and r.json()["error"]["code"] == "not_found"
+    assert time.monotonic() - started < 2.5
+
+
+def test_long_poll_wait_is_bounded(client):
+    job = client.post("/transfer", files=sample_files()).json()
+    for bad in ("31", "-1", "soon"):
+        r = client.get(f"/transfer/{job['id']}", params={"wait": bad})
+        assert r.status_code == 422 and r.json()["error"]["field"] == "wait", bad

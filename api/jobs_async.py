@@ -1,0 +1,176 @@
+"""The job store for the API's hot routes, on ``redis.asyncio``, and the waits on a job's changes.
+
+Submitting and polling run in the event loop instead of FastAPI's thread pool. Under load, with 50
+clients polling, the pool's threads and the event loop took turns at the GIL, and each turn waited out
+the switch interval: most of a submission's p99 (``tmt bench load``). Same keys, scripts and requests as
+``api.jobs.JobStore``, which the workers and the rarer routes keep using.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import AsyncIterator
+
+import redis
+import redis.asyncio as aredis
+
+from api.jobs import (
+    _CREATE,
+    _UPDATE,
+    TERMINAL,
+    Job,
+    P,
+    create_request,
+    created_outcome,
+    index_key,
+    job_from_hash,
+    job_key,
+    queue_delete,
+)
+
+log = logging.getLogger("tmt.api")
+RECHECK_S = 5.0  # a waiter re-reads the record this often even without a message (pub/sub may drop one)
+RECONNECT_S = 0.5
+
+
+def connect_async(url: str) -> aredis.Redis:
+    """Like ``api.jobs.connect`` for the API: no retries, a 503 at once while Redis is away."""
+    return aredis.Redis.from_url(
+        url, decode_responses=True, socket_connect_timeout=2, health_check_interval=30
+    )
+
+
+class AsyncJobStore:
+    def __init__(self, client: aredis.Redis, job_ttl_s: int) -> None:
+        self.r = client
+        self.job_ttl_s = job_ttl_s
+        self._create = client.register_script(_CREATE)
+        self._update = client.register_script(_UPDATE)
+
+    async def create(
+        self,
+        tenant: str,
+        *,
+        options: dict,
+        inputs: dict,
+        max_open: int,
+        idempotency_key: str | None = None,
+        fingerprint: str = "",
+    ) -> tuple[Job, bool]:
+        job_id, keys, argv = create_request(
+            tenant, options, inputs, max_open, idempotency_key, fingerprint, self.job_ttl_s
+        )
+        found = created_outcome(*await self._create(keys=keys, args=argv))
+        job = await self.get(found)
+        assert job is not None
+        return job, found == job_id
+
+    async def get(self, job_id: str, tenant: str | None = None) -> Job | None:
+        return job_from_hash(await self.r.hgetall(job_key(job_id)), tenant)
+
+    async def list(self, tenant: str, offset: int = 0, limit: int = 20) -> tuple[list[Job], int]:
+        async with self.r.pipeline(transaction=False) as pipe:
+            ids, total = (
+                await pipe.zrevrange(index_key(tenant), offset, offset + limit - 1)
+                .zcard(index_key(tenant))
+                .execute()
+            )
+        async with self.r.pipeline(transaction=False) as pipe:
+            for job_id in ids:
+                pipe.hgetall(job_key(job_id))
+            hashes = await pipe.execute() if ids else []
+        return [Job.from_hash(h) for h in hashes if h], total
+
+    async def delete(self, job: Job) -> None:
+        async with self.r.pipeline(transaction=True) as pipe:
+            await queue_delete(pipe, job).execute()
+
+
+class JobEvents:
+    """Wakes the requests waiting on a job when its record changes.
+
+    One pub/sub connection per API process, subscribed to every job's channel, fans the messages out to
+    the waiting requests; a wait costs no Redis traffic until something happens. A lost connection wakes
+    every waiter (each re-reads the record, so nothing is missed) and the listener reconnects.
+    """
+
+    def __init__(self, url: str) -> None:
+        self.url = url
+        self._waiters: dict[str, set[asyncio.Event]] = {}
+        self._subscribed = asyncio.Event()
+        self._listener: asyncio.Task | None = None
+
+    async def _listen(self) -> None:
+        while True:
+            client = connect_async(self.url)
+            try:
+                async with client.pubsub(ignore_subscribe_messages=True) as pubsub:
+                    await pubsub.psubscribe(f"{P}events:*")
+                    self._subscribed.set()
+                    async for message in pubsub.listen():
+                        if message.get("type") == "pmessage":
+                            self._wake(message["channel"].rsplit(":", 1)[-1])
+            except (redis.ConnectionError, redis.TimeoutError, OSError) as err:
+                log.warning("job events: Redis connection lost (%s); reconnecting", err)
+            finally:
+                self._subscribed.clear()
+                self._wake_all()
+                with contextlib.suppress(Exception):
+                    await client.aclose()
+            await asyncio.sleep(RECONNECT_S)
+
+    def _wake(self, job_id: str) -> None:
+        for event in self._waiters.get(job_id, ()):
+            event.set()
+
+    def _wake_all(self) -> None:
+        for events in self._waiters.values():
+            for event in events:
+                event.set()
+
+    def _ensure_listener(self) -> None:
+        if self._listener is None or self._listener.done():
+            self._listener = asyncio.get_running_loop().create_task(self._listen())
+
+    @contextlib.asynccontextmanager
+    async def watch(self, job_id: str) -> AsyncIterator[asyncio.Event]:
+        """An event set whenever the job's record may have changed; read the record after entering, so
+        no change falls between the read and the subscription."""
+        self._ensure_listener()
+        event = asyncio.Event()
+        self._waiters.setdefault(job_id, set()).add(event)
+        try:
+            with contextlib.suppress(TimeoutError):  # not subscribed yet (Redis away): the recheck covers it
+                await asyncio.wait_for(self._subscribed.wait(), 2.0)
+            yield event
+        finally:
+            waiting = self._waiters.get(job_id)
+            if waiting is not None:
+                waiting.discard(event)
+                if not waiting:
+                    del self._waiters[job_id]
+
+    async def close(self) -> None:
+        if self._listener is not None:
+            self._listener.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._listener
+
+
+async def wait_until_ended(
+    store: AsyncJobStore, events: JobEvents, job_id: str, tenant: str, wait_s: float
+) -> Job | None:
+    """The job once it has ended, or as it is after ``wait_s`` seconds (None if it is gone)."""
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + wait_s
+    async with events.watch(job_id) as changed:
+        while True:
+            changed.clear()  # before the read: a change during it sets the event again
+            job = await store.get(job_id, tenant)
+            remaining = deadline - loop.time()
+            if job is None or job.status in TERMINAL or remaining <= 0:
+                return job
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(changed.wait(), min(remaining, RECHECK_S))
