@@ -3,7 +3,10 @@
 The body is the job JSON; ``X-TMT-Signature: sha256=<hex>`` is HMAC-SHA256 of ``<timestamp>.<body>`` with
 the webhook secret, ``X-TMT-Timestamp`` the Unix time (receivers reject old timestamps against replays).
 Retries with back-off are the worker's (``worker.webhook`` task): delivery is transient I/O.
-The URL is checked at submission and again before each delivery (DNS may have changed meanwhile).
+The URL is checked at submission and again before each delivery (DNS may have changed meanwhile), and
+the delivery connects to the very address that check approved: the host is not resolved a second time,
+so a name that answers with a public address for the check and a private one for the connection (DNS
+rebinding) reaches nothing it should not. TLS still verifies the certificate against the host name.
 """
 
 from __future__ import annotations
@@ -62,10 +65,17 @@ def address_refusal(address: Address, allow_private: bool = False) -> str | None
 
 
 def check_callback_url(url: str, allow_private: bool = False) -> str:
-    """Return the URL if it may be called; CallbackURLError says why not.
+    """Return the URL if it may be called; CallbackURLError says why not."""
+    resolve_callback(url, allow_private)
+    return url
 
-    Every address the host resolves to must be public (``allow_private`` admits loopback and private
-    ranges, never metadata or link-local). The worker checks again just before each delivery.
+
+def resolve_callback(url: str, allow_private: bool = False) -> Address:
+    """The address to deliver to, once every address the host resolves to has passed; CallbackURLError
+    says why not.
+
+    Every address must be public (``allow_private`` admits loopback and private ranges, never metadata or
+    link-local). The worker resolves again just before each delivery and connects to the result.
     """
     parts = urlsplit(url)
     if parts.scheme not in ("http", "https"):
@@ -82,12 +92,25 @@ def check_callback_url(url: str, allow_private: bool = False) -> str:
         infos = socket.getaddrinfo(host, port or 443, proto=socket.IPPROTO_TCP)
     except (socket.gaierror, UnicodeError):
         raise CallbackURLError(f"the callback host {host} does not resolve") from None
-    for info in infos:
-        address = ipaddress.ip_address(info[4][0].split("%", 1)[0])
+    addresses = [ipaddress.ip_address(info[4][0].split("%", 1)[0]) for info in infos]
+    for address in addresses:
         why = address_refusal(address, allow_private)
         if why:
             raise CallbackURLError(f"the callback host {host} resolves to {why}")
-    return url
+    if not addresses:
+        raise CallbackURLError(f"the callback host {host} does not resolve")
+    return addresses[0]
+
+
+def pinned_request(url: str, address: Address) -> tuple[str, dict[str, str], dict[str, str]]:
+    """(URL, headers, httpx extensions) that reach ``address`` while naming the URL's host: the Host
+    header, and for https the TLS server name, which the certificate is verified against."""
+    parts = urlsplit(url)
+    literal = f"[{address}]" if address.version == 6 else str(address)
+    netloc = f"{literal}:{parts.port}" if parts.port else literal
+    host_header = f"{parts.hostname}:{parts.port}" if parts.port else str(parts.hostname)
+    extensions = {"sni_hostname": str(parts.hostname)} if parts.scheme == "https" else {}
+    return parts._replace(netloc=netloc).geturl(), {"Host": host_header}, extensions
 
 
 def sign(secret: str, timestamp: str, body: bytes) -> str:
@@ -99,8 +122,11 @@ def verify(secret: str, timestamp: str, body: bytes, signature: str) -> bool:
     return hmac.compare_digest(sign(secret, timestamp, body), signature)
 
 
-def deliver(url: str, payload: dict, secret: str, timeout_s: float = 10.0) -> int:
-    """POST the payload once; returns the status code, raises httpx.HTTPError on a transport fault."""
+def deliver(
+    url: str, payload: dict, secret: str, timeout_s: float = 10.0, address: Address | None = None
+) -> int:
+    """POST the payload once, to ``address`` when given (see ``pinned_request``); returns the status code,
+    raises httpx.HTTPError on a transport fault."""
     body = json.dumps(payload, separators=(",", ":")).encode()
     timestamp = str(int(time.time()))
     headers = {
@@ -109,6 +135,11 @@ def deliver(url: str, payload: dict, secret: str, timeout_s: float = 10.0) -> in
         "X-TMT-Timestamp": timestamp,
         "X-TMT-Signature": sign(secret, timestamp, body),
     }
+    extensions: dict[str, str] = {}
+    if address is not None:
+        url, host, extensions = pinned_request(url, address)
+        headers |= host
     # No redirects: a redirect could point at an address the check refused.
-    response = httpx.post(url, content=body, headers=headers, timeout=timeout_s, follow_redirects=False)
-    return response.status_code
+    with httpx.Client(timeout=timeout_s, follow_redirects=False) as client:
+        request = client.build_request("POST", url, content=body, headers=headers, extensions=extensions)
+        return client.send(request).status_code

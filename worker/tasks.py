@@ -199,21 +199,21 @@ def webhook(self, job_id: str) -> str:
     import httpx
 
     from api.schemas import TransferPublic
-    from api.webhook import CallbackURLError, check_callback_url, deliver
+    from api.webhook import CallbackURLError, deliver, resolve_callback
 
     job = _store().get(job_id)
     if job is None or not job.options.get("callback_url"):
         return "skipped"
     url = job.options["callback_url"]
     try:
-        check_callback_url(url, settings.webhook_allow_private)
+        address = resolve_callback(url, settings.webhook_allow_private)
     except CallbackURLError as err:
         log.warning("webhook for job %s not sent: %s", job_id, err)
         return "refused"
     payload = TransferPublic.from_job(job, settings.public_url).model_dump(mode="json")
     backoff = settings.webhook_backoff_s * 2**self.request.retries
     try:
-        status = deliver(url, payload, settings.webhook_secret, settings.webhook_timeout_s)
+        status = deliver(url, payload, settings.webhook_secret, settings.webhook_timeout_s, address)
     except httpx.HTTPError as err:
         raise self.retry(exc=err, countdown=backoff, max_retries=settings.webhook_retries) from err
     if status >= 500 or status == 429:

@@ -61,7 +61,7 @@ async def _owned_async(store: AsyncJobStore, job_id: str, tenant: str) -> Job:
     return job
 
 
-def _parse_options(raw: str | None, settings) -> TransferCreate:
+async def _parse_options(raw: str | None, settings) -> TransferCreate:
     try:
         options = TransferCreate.model_validate_json(raw) if raw else TransferCreate()
     except ValidationError as err:
@@ -71,7 +71,10 @@ def _parse_options(raw: str | None, settings) -> TransferCreate:
         raise ApiError(422, "invalid_options", f"{field}: {first['msg']}", field) from None
     if options.callback_url is not None:
         try:
-            check_callback_url(str(options.callback_url), settings.webhook_allow_private)
+            # In a thread: resolving the host may take seconds, which the event loop must not wait out.
+            await anyio.to_thread.run_sync(
+                check_callback_url, str(options.callback_url), settings.webhook_allow_private
+            )
         except CallbackURLError as err:
             raise ApiError(422, "callback_url_not_allowed", str(err), "options.callback_url") from None
     return options
@@ -119,7 +122,7 @@ async def submit_transfer(
     if length > 2 * settings.max_upload_bytes + 1_000_000:
         raise ApiError(413, "upload_too_large", "the request is larger than two uploads at the size limit")
     clock = _PhaseClock()
-    opts = _parse_options(options, settings)
+    opts = await _parse_options(options, settings)
     check_filename(photo, "photo")
     check_filename(shape, "shape")
     photo_bytes = await check_photo(photo, settings.max_upload_bytes, settings.max_image_pixels)
@@ -248,7 +251,8 @@ async def _status_stream(store: AsyncJobStore, events: JobEvents, job_id: str, t
                 return
             if current.version != version:
                 version = current.version
-                yield f"id: {version}\nevent: status\ndata: {TransferPublic.from_job(current).model_dump_json()}\n\n"
+                data = TransferPublic.from_job(current).model_dump_json()
+                yield f"id: {version}\nevent: status\ndata: {data}\n\n"
                 if current.status in TERMINAL:
                     return
             if await request.is_disconnected():

@@ -7,6 +7,7 @@ from __future__ import annotations
 import hashlib
 import ipaddress
 import socket
+import threading
 import time
 import uuid
 
@@ -197,3 +198,56 @@ def test_allow_private_still_refuses_metadata_and_link_local():
             check_callback_url(url, allow_private=True)
     assert address_refusal(ipaddress.ip_address("8.8.8.8")) is None
     assert address_refusal(ipaddress.ip_address("2606:4700::1111")) is None
+
+
+def test_delivery_connects_to_the_address_the_check_approved(monkeypatch):
+    """DNS rebinding: the name answers once with an approved address, then with another. The delivery
+    goes to the approved one, naming the host in the Host header, and never asks DNS again."""
+    from http.server import BaseHTTPRequestHandler, HTTPServer
+
+    from api.webhook import deliver, resolve_callback
+
+    seen: list[str] = []
+
+    class Receiver(BaseHTTPRequestHandler):
+        def do_POST(self):
+            seen.append(self.headers["Host"])
+            self.rfile.read(int(self.headers["Content-Length"]))
+            self.send_response(204)
+            self.end_headers()
+
+        def log_message(self, *args):
+            pass
+
+    server = HTTPServer(("127.0.0.1", 0), Receiver)
+    port = server.server_address[1]
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    lookups = []
+
+    def rebinding_getaddrinfo(host, port_, *args, **kwargs):
+        try:
+            answer = str(ipaddress.ip_address(host))  # a literal: the connection's own lookup
+        except ValueError:
+            lookups.append(host)
+            answer = "127.0.0.1" if len(lookups) == 1 else "10.9.9.9"  # a second answer would go elsewhere
+        return [(socket.AF_INET, socket.SOCK_STREAM, 6, "", (answer, port_))]
+
+    monkeypatch.setattr(socket, "getaddrinfo", rebinding_getaddrinfo)
+    url = f"http://hooks.rebind.test:{port}/hook"
+    try:
+        address = resolve_callback(url, allow_private=True)
+        assert str(address) == "127.0.0.1"
+        assert deliver(url, {"id": "j"}, "secret", timeout_s=5, address=address) == 204
+    finally:
+        server.shutdown()
+    assert seen == [f"hooks.rebind.test:{port}"] and lookups == ["hooks.rebind.test"]
+
+
+def test_pinned_https_keeps_the_host_name_for_tls():
+    from api.webhook import pinned_request
+
+    pinned = ipaddress.ip_address("2606:4700::1")
+    url, headers, extensions = pinned_request("https://hooks.example.com/tmt?a=1", pinned)
+    assert url == "https://[2606:4700::1]/tmt?a=1"
+    assert headers == {"Host": "hooks.example.com"} and extensions == {"sni_hostname": "hooks.example.com"}

@@ -57,7 +57,7 @@ class _Clients:
         self.lock = threading.Lock()
         self.next = 0
         self.submit_s: list[float] = []
-        self.submit_server_s: list[float] = []  # the API's own time (Server-Timing), without client-side waits
+        self.submit_server_s: list[float] = []  # the API's own time (Server-Timing): no client-side waits
         self.phases: dict[str, list[float]] = {}  # the submission's phases in the API (checks, record, ...)
         self.e2e_s: list[float] = []
         self.spans: list[tuple[float, float]] = []
