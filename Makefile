@@ -56,6 +56,8 @@ bench: setup-train  ## every benchmark: shapes/s, renders/s, UV, per-model laten
 	$(VENV)/bin/tmt bench models
 	$(VENV)/bin/tmt bench transfer
 	$(VENV)/bin/tmt bench load
+	$(VENV)/bin/tmt bench scaling
+	$(VENV)/bin/tmt bench api-cost
 	$(VENV)/bin/tmt bench faults
 	$(VENV)/bin/tmt bench batch
 	$(VENV)/bin/tmt bench fuzz

@@ -43,6 +43,8 @@ def _serve(args: argparse.Namespace) -> int:
         port=args.port,
         workers=args.workers,
         log_level=args.log_level,
+        loop=args.loop,
+        http=args.http,
         proxy_headers=True,
     )
     return 0
@@ -309,6 +311,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--port", type=int, default=8000)
     p.add_argument("--workers", type=positive_int, default=1, help="uvicorn processes")
     p.add_argument("--log-level", default="info")
+    p.add_argument(
+        "--loop", choices=["auto", "asyncio", "uvloop"], default="auto", help="event loop (auto: uvloop)"
+    )
+    p.add_argument(
+        "--http", choices=["auto", "h11", "httptools"], default="auto", help="HTTP parser (auto: httptools)"
+    )
     p.set_defaults(func=_serve)
 
     p = subparsers.add_parser("submit", help="submit one transfer to the API, optionally wait and download")

@@ -64,6 +64,10 @@ class Settings(BaseSettings):
     visibility_timeout_s: int = 900
     unacked_restore_interval_s: float = 10.0
     worker_heartbeat_s: float = 10.0
+    # How long a worker's job-store client waits for Redis to come back (a restart, a failover) before a
+    # command fails: a running job pauses through a shorter outage instead of losing its record updates;
+    # after a longer one its unacknowledged message is redelivered and the job runs again.
+    worker_redis_patience_s: float = 60.0
     # Transient faults in a worker (a full or read-only storage volume) are retried this many times,
     # waiting backoff * 2**try seconds (at most 30), then the job fails (storage_unavailable).
     task_max_retries: int = 5

@@ -22,9 +22,6 @@ from tmt.settings import get_settings
 
 log = logging.getLogger("tmt.worker")
 settings = get_settings()
-# How long a worker's job-store client waits for Redis to come back (a restart, a failover) before a
-# command fails: a running job pauses through the outage instead of losing its record updates.
-REDIS_PATIENCE_S = 60.0
 celery_app = Celery("tmt")
 celery_app.conf.update(celery_config(settings))
 celery_app.conf.include = ["worker.tasks"]
@@ -52,7 +49,7 @@ def _init_process(**_) -> None:
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     from services.pipeline import TransferPipeline
 
-    state.redis = connect(settings.redis_url, patience_s=REDIS_PATIENCE_S)
+    state.redis = connect(settings.redis_url, patience_s=settings.worker_redis_patience_s)
     pipeline = TransferPipeline(models_dir=settings.models_dir)
     pipeline.load_models()  # a ModelError here was already refused by `tmt worker`'s pre-flight
     state.pipeline = pipeline

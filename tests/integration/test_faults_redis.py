@@ -83,6 +83,30 @@ def test_worker_rides_out_a_redis_restart_mid_job(aof_stack):
         assert s.worker.poll() is None
 
 
+def test_redis_away_longer_than_the_worker_waits_loses_no_job(aof_stack, tmp_path):
+    """Redis away for longer than a worker's patience (2 s here, 60 s by default): the running job's next
+    record update fails, and the job is still not lost. Its message was never acknowledged, so it comes back
+    once Redis does, and the job runs again to a whole, valid result."""
+    s = aof_stack
+    s.stop_worker()
+    s.env["TMT_WORKER_REDIS_PATIENCE_S"] = "2"
+    try:
+        s.start_worker()
+        with s.client("key-a") as c:
+            job = c.post("/transfer", files=sample_files()).json()
+            wait_job(c, job["id"], timeout=60, until=("running",))
+            s.redis.stop()
+            time.sleep(6)  # three times the patience
+            s.redis.start()
+            done = wait_job(c, job["id"], timeout=120)
+            assert done["status"] == "succeeded", done
+            (tmp_path / "r.glb").write_bytes(c.get(f"/transfer/{job['id']}/result.glb").content)
+        assert validate_gltf(tmp_path / "r.glb")["numErrors"] == 0
+    finally:
+        s.env.pop("TMT_WORKER_REDIS_PATIENCE_S")
+        s.stop_worker()  # the fixture's heal() starts one with the usual settings
+
+
 def test_long_poll_through_a_redis_restart(aof_stack):
     """A long poll in flight when Redis dies answers 503 at once rather than hanging for its wait; once
     Redis is back, the API's event listener has reconnected by itself and a long poll is woken the moment

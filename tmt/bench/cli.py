@@ -224,9 +224,24 @@ def _bench_load(args: argparse.Namespace) -> int:
         args.client_processes,
         args.wait,
         args.ramp,
+        args.rounds,
     )
     _write(args.json, figures)
-    return 0 if all(f["errors"] == 0 for f in figures["layouts"].values()) else 1
+    return 0 if all(f["errors"] == 0 for r in figures["rounds"] for f in r.values()) else 1
+
+
+def _bench_api_cost(args: argparse.Namespace) -> int:
+    from tmt.bench.api_cost import bench_api_cost
+
+    _write(args.json, bench_api_cost(args.submits, args.polls))
+    return 0
+
+
+def _bench_scaling(args: argparse.Namespace) -> int:
+    from tmt.bench.scaling import bench_scaling
+
+    _write(args.json, bench_scaling(args.jobs, args.python_units, args.rounds))
+    return 0
 
 
 def _bench_faults(args: argparse.Namespace) -> int:
@@ -295,6 +310,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     load.add_argument("--poll", type=float, default=1.0, help="client poll interval, seconds")
     load.add_argument("--wait", type=float, default=0.0, help="long-poll instead: GET /transfer/{id}?wait=SECONDS")
     load.add_argument("--ramp", type=float, default=1.0, help="start the clients spread over this many seconds")
+    load.add_argument("--rounds", type=int, default=1, help="run the layouts this many times, alternating")
     load.add_argument("--previews", action="store_true", help="render previews too (default: pipeline only)")
     load.add_argument("--api-processes", type=int, default=1, help="uvicorn processes (tmt serve --workers)")
     load.add_argument("--nice", type=int, default=0, help="run the workers at this nice level")
@@ -303,6 +319,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     load.add_argument("--json", default="out/bench/load.json")
     load.set_defaults(func=_bench_load)
+    api_cost = sub.add_parser("api-cost", help="the API's CPU per submission and per poll (one client, no worker)")
+    api_cost.add_argument("--submits", type=int, default=200)
+    api_cost.add_argument("--polls", type=int, default=1000)
+    api_cost.add_argument("--json", default="out/bench/api_cost.json")
+    api_cost.set_defaults(func=_bench_api_cost)
+    scaling = sub.add_parser("scaling", help="the pipeline in one process, then two at once: the 2x1 / 1x1 ceiling")
+    scaling.add_argument("--jobs", type=int, default=25, help="pipeline runs per process")
+    scaling.add_argument("--python-units", type=int, default=30, help="millions of loop steps per process")
+    scaling.add_argument("--rounds", type=int, default=3)
+    scaling.add_argument("--json", default="out/bench/scaling.json")
+    scaling.set_defaults(func=_bench_scaling)
     faults = sub.add_parser("faults", help="SIGKILL a worker in each stage of a job: done once, files whole")
     faults.add_argument("--trials", type=int, default=20)
     faults.add_argument("--json", default="out/bench/faults.json")

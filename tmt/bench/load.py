@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import statistics
 import sys
 import tempfile
 import threading
@@ -46,14 +47,24 @@ def _server_timing(header: str) -> dict[str, float]:
     return out
 
 
+def _upload(options: str) -> tuple[bytes, dict[str, str]]:
+    """The submission's multipart body, encoded once: the load generator shares the service's two cores,
+    and encoding 125 kB per request was most of its CPU. Every request still carries all of it."""
+    import httpx
+
+    files = {
+        "photo": ("exemplar.jpg", (SAMPLES / "exemplar.jpg").read_bytes(), "image/jpeg"),
+        "shape": ("chair.glb", (SAMPLES / "chair.glb").read_bytes(), "model/gltf-binary"),
+    }
+    request = httpx.Request("POST", "http://bench/transfer", files=files, data={"options": options})
+    return request.read(), {"Content-Type": request.headers["Content-Type"]}
+
+
 class _Clients:
     def __init__(self, url: str, jobs: int, poll_s: float, previews: bool, wait_s: float = 0.0) -> None:
         self.url, self.jobs, self.poll_s, self.wait_s = url, jobs, poll_s, wait_s
         self.options = json.dumps({"previews": previews})
-        self.files = {
-            "photo": ("exemplar.jpg", (SAMPLES / "exemplar.jpg").read_bytes(), "image/jpeg"),
-            "shape": ("chair.glb", (SAMPLES / "chair.glb").read_bytes(), "model/gltf-binary"),
-        }
+        self.body, self.body_headers = _upload(self.options)
         self.lock = threading.Lock()
         self.next = 0
         self.submit_s: list[float] = []
@@ -88,7 +99,7 @@ class _Clients:
 
     def _one(self, c) -> None:
         t = time.perf_counter()
-        r = c.post("/transfer", files=self.files, data={"options": self.options})
+        r = c.post("/transfer", content=self.body, headers=self.body_headers)
         took = time.perf_counter() - t
         timing = _server_timing(r.headers.get("server-timing", ""))
         with self.lock:
@@ -177,7 +188,7 @@ def _warm_api(url: str, clients: int, previews: bool) -> None:
     with httpx.Client(base_url=url, headers=headers, timeout=60) as c, ThreadPoolExecutor(clients) as pool:
 
         def submit(_):
-            return c.post("/transfer", files=warm.files, data={"options": warm.options})
+            return c.post("/transfer", content=warm.body, headers=warm.body_headers)
 
         ids = [r.json()["id"] for r in pool.map(submit, range(clients)) if r.status_code == 202]
         list(pool.map(lambda job_id: c.delete(f"/transfer/{job_id}"), ids))
@@ -219,10 +230,13 @@ def run_layout(
 
         sampler = threading.Thread(target=sample, daemon=True)
         sampler.start()
-        meter, started = CpuMeter(), time.perf_counter()
+        meter, started, roles0 = CpuMeter(), time.perf_counter(), service.cpu_by_role()
         load = _run_clients(service.url, jobs, clients, poll_s, previews, client_processes, wait_s, ramp_s)
         wall = time.perf_counter() - started
         cpu = meter.read()
+        # Cores each part kept busy; the clients are the rest of ours (the benchmark's own processes).
+        roles = {k: round((v - roles0[k]) / wall, 3) for k, v in service.cpu_by_role().items()}
+        cpu["by_role_cores"] = roles | {"clients": round(cpu["ours_cores"] - sum(roles.values()), 3)}
         stop.set()
         sampler.join()
         metrics_ok = httpx.get(f"{service.url}/metrics", timeout=5).status_code == 200
@@ -264,7 +278,9 @@ def run_layout(
         f"(in the API: p50 {figures['submit_server_ms']['p50']} ms p99 {figures['submit_server_ms']['p99']} ms); "
         f"end-to-end p50 {figures['end_to_end_ms']['p50']} ms p95 {figures['end_to_end_ms']['p95']} ms; "
         f"{figures['jobs_per_minute']} jobs/min; workers peak RSS {figures['workers_peak_rss_mb']} MB; "
-        f"CPU busy {cpu['machine_busy_cores']} cores (ours {cpu['ours_cores']}, others {cpu['others_cores']})",
+        f"CPU busy {cpu['machine_busy_cores']} cores (ours {cpu['ours_cores']}, others {cpu['others_cores']}; "
+        + ", ".join(f"{role} {cores}" for role, cores in cpu["by_role_cores"].items())
+        + ")",
         flush=True,
     )
     return figures
@@ -281,6 +297,7 @@ def bench_load(
     client_processes: int = 1,
     wait_s: float = 0.0,
     ramp_s: float = 1.0,
+    rounds: int = 1,
 ) -> dict:
     figures: dict = {
         "command": " ".join(["tmt", "bench", *sys.argv[2:]]) if len(sys.argv) > 2 else "tmt bench load",
@@ -295,20 +312,30 @@ def bench_load(
             "client_processes": client_processes,
             "threads_per_pool_process": "TMT_ORT_THREADS=1 LP_NUM_THREADS=1 OMP_NUM_THREADS=1",
         },
-        "layouts": {},
+        "rounds": [],
     }
-    for layout in layouts:
-        figures["layouts"][layout] = run_layout(
-            layout, jobs, clients, poll_s, previews, api_processes, nice, client_processes, wait_s, ramp_s
+    # With several rounds the layouts alternate (1x1, 2x1, 1x1, 2x1, ...): the machine's speed drifts by
+    # 10-20 % from minute to minute here (other virtual machines on the host), and a ratio taken within a
+    # round sees the same drift in both of its terms.
+    for _ in range(rounds):
+        figures["rounds"].append(
+            {
+                layout: run_layout(
+                    layout, jobs, clients, poll_s, previews, api_processes, nice, client_processes, wait_s, ramp_s
+                )
+                for layout in layouts
+            }
         )
-    base = figures["layouts"].get("1x1")
-    if base and base["jobs_per_minute"]:
-        figures["throughput_ratio_vs_1x1"] = {
-            name: round(f["jobs_per_minute"] / base["jobs_per_minute"], 2)
-            for name, f in figures["layouts"].items()
-            if name != "1x1" and f["jobs_per_minute"]
-        }
-        for name, ratio in figures["throughput_ratio_vs_1x1"].items():
-            print(f"throughput {name} / 1x1: {ratio}x (target >= 1.8 for two pool processes)")
+    figures["layouts"] = figures["rounds"][0]
+    ratios: dict[str, list[float]] = {}
+    for layouts_figures in figures["rounds"]:
+        base = layouts_figures.get("1x1")
+        for name, f in layouts_figures.items():
+            if base and base["jobs_per_minute"] and name != "1x1" and f["jobs_per_minute"]:
+                ratios.setdefault(name, []).append(round(f["jobs_per_minute"] / base["jobs_per_minute"], 2))
+    figures["throughput_ratio_vs_1x1"] = {name: statistics.median(r) for name, r in ratios.items()}
+    figures["throughput_ratio_vs_1x1_by_round"] = ratios
+    for name, ratio in figures["throughput_ratio_vs_1x1"].items():
+        print(f"throughput {name} / 1x1: {ratio}x, median of {ratios[name]} (target >= 1.8 for two pool processes)")
     figures["machine_after"] = cpu_context()
     return figures

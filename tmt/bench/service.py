@@ -139,9 +139,9 @@ class LocalService:
         wait_until(up, 15, "redis-server")
 
     # -- the API
-    def start_api(self, processes: int = 1) -> None:
+    def start_api(self, processes: int = 1, extra: list[str] | None = None) -> None:
         argv = [*TMT, "serve", "--host", "127.0.0.1", "--port", str(self.port), "--log-level", "warning"]
-        self.api = self._spawn("api", [*argv, "--workers", str(processes)])
+        self.api = self._spawn("api", [*argv, "--workers", str(processes), *(extra or [])])
 
         def up() -> bool:
             try:
@@ -194,6 +194,18 @@ class LocalService:
         for key in self.redis.keys("tmt:worker:*"):  # its heartbeats would linger until their TTL
             self.redis.delete(key)
 
+    def cpu_by_role(self) -> dict[str, float]:
+        """CPU seconds so far of each part of the service: the workers' main processes, their pool
+        processes, the API and Redis (the load benchmark differences two of these)."""
+        main = sum(_own_cpu_s(w.pid) for w in self.workers if w.poll() is None)
+        trees = sum(_tree_cpu_s(w.pid) for w in self.workers if w.poll() is None)
+        return {
+            "worker_main": main,
+            "worker_pool": trees - main,
+            "api": _tree_cpu_s(self.api.pid) if self.api else 0.0,
+            "redis": _tree_cpu_s(self.redis_proc.pid) if self.redis_proc else 0.0,
+        }
+
     def workers_rss_mb(self) -> float:
         return sum(tree_rss_mb(w.pid) for w in self.workers if w.poll() is None)
 
@@ -205,6 +217,15 @@ class LocalService:
             if proc is not None:
                 stop_process(proc)
         self.workers.clear()
+
+
+def _own_cpu_s(pid: int) -> float:
+    """CPU seconds (user + system) of one process alone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _tree_cpu_s(pid: int) -> float:
