@@ -74,22 +74,29 @@ class ApiClient:
         data = {"options": json.dumps(options)} if options else {}
         return self.http.post("/transfer", files=files, data=data, headers=headers)
 
-    def get(self, job_id: str) -> dict:
-        response = self.http.get(f"/transfer/{job_id}")
+    def get(self, job_id: str, **params) -> dict:
+        response = self.http.get(f"/transfer/{job_id}", params=params)
         response.raise_for_status()
         return response.json()
 
-    def wait(self, job_id: str, on_progress=None, poll_s: float = 0.5, timeout_s: float = 3600) -> dict:
+    def wait(self, job_id: str, on_progress=None, long_poll_s: float = 10.0, timeout_s: float = 3600) -> dict:
+        """Long-polls: each request is answered at the job's next change (a stage, its end), so progress
+        shows as it happens at a request per change, not one a second."""
         deadline = time.monotonic() + timeout_s
+        version = None  # the first request answers at once, with the job as it is
         while True:
-            job = self.get(job_id)
+            remaining = deadline - time.monotonic()
+            params = {}
+            if version is not None:
+                params = {"wait": round(max(0.0, min(long_poll_s, remaining)), 1), "after_version": version}
+            job = self.get(job_id, **params)
+            version = job.get("version")
             if on_progress:
                 on_progress(job)
             if job["status"] in TERMINAL:
                 return job
             if time.monotonic() > deadline:
                 raise TimeoutError(f"job {job_id} still {job['status']} after {timeout_s:.0f} s")
-            time.sleep(poll_s)
 
     def download(self, path: str, out: Path) -> Path:
         response = self.http.get(path)
@@ -243,7 +250,8 @@ def run_batch(
         if response.status_code != 202:
             return rid, "failed", _error_text(response)
         try:
-            job = client.wait(response.json()["id"], on_progress=check_stop, poll_s=poll_s)
+            # Waits of at most poll_s: Ctrl-C is noticed within that, and a row ends the moment its job does.
+            job = client.wait(response.json()["id"], on_progress=check_stop, long_poll_s=poll_s)
         except _Interrupted:  # the job runs on; a re-run re-attaches to it by its Idempotency-Key
             return rid, "interrupted", ""
         if job["status"] != "succeeded":

@@ -149,7 +149,7 @@ def run_service_demo(out: Path, keep_logs: bool = False) -> int:
                 print(line, file=sys.stderr, flush=True)
                 last[0] = line
 
-        job = api_client.wait(job["id"], show, poll_s=0.2, timeout_s=600)
+        job = api_client.wait(job["id"], show, timeout_s=600)
         if job["status"] != "succeeded":
             print(f"error: the job {job['status']}: {job.get('error')}", file=sys.stderr)
             return 1

@@ -159,10 +159,21 @@ class JobEvents:
                 await self._listener
 
 
-async def wait_until_ended(
-    store: AsyncJobStore, events: JobEvents, job_id: str, tenant: str, wait_s: float
+def settled(job: Job, after_version: int | None) -> bool:
+    """Whether a long poll can answer: the job has ended, or changed since the version the caller saw."""
+    return job.status in TERMINAL or (after_version is not None and job.version > after_version)
+
+
+async def wait_until_settled(
+    store: AsyncJobStore,
+    events: JobEvents,
+    job_id: str,
+    tenant: str,
+    wait_s: float,
+    after_version: int | None = None,
 ) -> Job | None:
-    """The job once it has ended, or as it is after ``wait_s`` seconds (None if it is gone)."""
+    """The job once it has ended (or, with ``after_version``, changed past that version), or as it is after
+    ``wait_s`` seconds; None if it is gone."""
     loop = asyncio.get_running_loop()
     deadline = loop.time() + wait_s
     async with events.watch(job_id) as changed:
@@ -170,7 +181,7 @@ async def wait_until_ended(
             changed.clear()  # before the read: a change during it sets the event again
             job = await store.get(job_id, tenant)
             remaining = deadline - loop.time()
-            if job is None or job.status in TERMINAL or remaining <= 0:
+            if job is None or settled(job, after_version) or remaining <= 0:
                 return job
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(changed.wait(), min(remaining, RECHECK_S))

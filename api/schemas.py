@@ -59,6 +59,9 @@ class TransferPublic(BaseModel):
     attempts: int = Field(
         0, description="how many times a worker started it (a killed worker's job runs again)"
     )
+    version: int = Field(
+        0, description="grows with every change of the record; send it as after_version to wait for the next"
+    )
     inputs: dict[str, str] = Field(default_factory=dict)
     options: dict = Field(default_factory=dict)
     links: TransferLinks
@@ -82,6 +85,7 @@ class TransferPublic(BaseModel):
             started_at=_dt(job.started_at),
             finished_at=_dt(job.finished_at),
             attempts=job.attempts,
+            version=job.version,
             inputs=job.inputs,
             options=job.options,
             links=links,

@@ -18,7 +18,7 @@ from pydantic import ValidationError
 from api.deps import AsyncStoreDep, CeleryDep, EventsDep, SettingsDep, StorageDep, StoreDep, TenantDep
 from api.errors import ApiError, not_found, unavailable
 from api.jobs import TERMINAL, IdempotencyConflict, Job, JobLimitError
-from api.jobs_async import AsyncJobStore, JobEvents, wait_until_ended
+from api.jobs_async import AsyncJobStore, JobEvents, settled, wait_until_settled
 from api.queue import TRANSFER_TASK
 from api.schemas import ErrorBody, TransferCreate, TransferPublic, TransfersPublic
 from api.uploads import check_filename, check_photo, check_shape
@@ -212,11 +212,15 @@ async def get_transfer(
             description="long poll: answer once the job has ended, or after this many seconds at most",
         ),
     ] = 0,
+    after_version: Annotated[
+        int | None,
+        Query(ge=0, le=MAX_OFFSET, description="with wait: answer as soon as the job's version is above this"),
+    ] = None,
 ) -> TransferPublic:
     """A job's status, progress, error and result links."""
     job = await _owned_async(store, job_id, tenant.name)
-    if wait > 0 and job.status not in TERMINAL:
-        job = await wait_until_ended(store, events, job_id, tenant.name, wait)
+    if wait > 0 and not settled(job, after_version):
+        job = await wait_until_settled(store, events, job_id, tenant.name, wait, after_version)
         if job is None:  # deleted while we waited
             raise not_found()
     return TransferPublic.from_job(job)

@@ -141,3 +141,26 @@ def test_long_poll_wait_is_bounded(client):
     for bad in ("31", "-1", "soon"):
         r = client.get(f"/transfer/{job['id']}", params={"wait": bad})
         assert r.status_code == 422 and r.json()["error"]["field"] == "wait", bad
+
+
+def test_long_poll_after_version_answers_at_the_next_change(client, settings, redis_server):
+    """``after_version``: answered at the record's next change (here a worker taking the job), not only at
+    its end, so a progress display long-polls too."""
+    from api.jobs import JobStore
+
+    job = client.post("/transfer", files=sample_files()).json()
+    seen = client.get(f"/transfer/{job['id']}").json()["version"]
+    store = JobStore(redis_server.client, settings.job_ttl_s)
+    with ThreadPoolExecutor(1) as pool:
+        started = time.monotonic()
+        params = {"wait": 20, "after_version": seen}
+        waiting = pool.submit(client.get, f"/transfer/{job['id']}", params=params)
+        time.sleep(0.5)
+        assert store.start(store.get(job["id"]))  # what a worker does when it takes the job
+        r = waiting.result(timeout=30)
+    assert r.json()["status"] == "running" and r.json()["version"] > seen
+    assert time.monotonic() - started < 2.5
+    # Asked about a version it has already passed, it answers at once.
+    started = time.monotonic()
+    assert client.get(f"/transfer/{job['id']}", params=params).json()["status"] == "running"
+    assert time.monotonic() - started < 1.0
