@@ -183,12 +183,12 @@ def _warm_api(url: str, clients: int, previews: bool) -> None:
 
     import httpx
 
-    warm = _Clients(url, clients, 0.1, previews)
+    body, body_headers = _upload(json.dumps({"previews": previews}))
     headers = {"Authorization": f"Bearer {KEY}"}
     with httpx.Client(base_url=url, headers=headers, timeout=60) as c, ThreadPoolExecutor(clients) as pool:
 
         def submit(_):
-            return c.post("/transfer", content=warm.body, headers=warm.body_headers)
+            return c.post("/transfer", content=body, headers=body_headers)
 
         ids = [r.json()["id"] for r in pool.map(submit, range(clients)) if r.status_code == 202]
         list(pool.map(lambda job_id: c.delete(f"/transfer/{job_id}"), ids))
