@@ -34,6 +34,9 @@ def celery_config(settings: Settings) -> dict:
         "task_routes": {TRANSFER_TASK: {"queue": settings.queue}, WEBHOOK_TASK: {"queue": settings.queue}},
         "task_soft_time_limit": settings.task_soft_time_limit_s,
         "task_time_limit": settings.task_time_limit_s,
+        # A Redis blip must not kill running jobs: they ride it out on the worker's patient client, and
+        # their messages stay unacknowledged in Redis meanwhile (stated, as Celery 6 changes the default).
+        "worker_cancel_long_running_tasks_on_connection_loss": False,
         "worker_prefetch_multiplier": 1,  # a long job should not hold others back on a busy process
         "worker_hijack_root_logger": False,
     }

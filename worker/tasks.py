@@ -12,10 +12,11 @@ import json
 import logging
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import redis
-from celery.exceptions import SoftTimeLimitExceeded, TimeLimitExceeded
+from celery.exceptions import Reject, SoftTimeLimitExceeded, TimeLimitExceeded
 from celery.signals import task_failure
 
 from api.jobs import OPEN, TERMINAL, Job, JobStore, connect
@@ -68,7 +69,8 @@ def _encode_previews(previews: dict) -> dict[str, bytes]:
 
 
 def _retry(task, err: Exception):
-    """Run the task again later (a transient fault), with doubling back-off."""
+    """Run the task again later (a storage fault), with doubling back-off. Not for Redis faults: the retry
+    is a new broker message, and the broker is the Redis that is away."""
     countdown = min(30.0, settings.task_retry_backoff_s * 2**task.request.retries)
     return task.retry(exc=err, countdown=countdown, max_retries=settings.task_max_retries)
 
@@ -84,9 +86,31 @@ def _storage_failed(job: Job, what: str, err: OSError) -> str:
     return "failed"
 
 
+@contextmanager
+def _handed_back_if_redis_is_lost(task: str, job_id: str):
+    """Redis away for longer than the worker's client waits (``worker_redis_patience_s``): hand the
+    message back rather than fail the task or queue a retry. A retry would be a new message on the Redis
+    that is away, and Celery turns a failed retry into a dropped message. A handed-back message is
+    requeued at once if the broker connection is up, and otherwise stays unacknowledged in Redis until
+    its visibility timeout brings it back; the job then runs again from the start.
+
+    The reason is kept short and unchained on purpose: a long exception chain, passed from the pool
+    process while the main process was reconnecting, once crashed the worker's main process."""
+    try:
+        yield
+    except TRANSIENT as err:
+        log.warning("%s %s: Redis unreachable past the worker's patience (%s); message handed back", task, job_id, err)
+        raise Reject(f"Redis unreachable: {type(err).__name__}", requeue=True) from None
+
+
 @celery_app.task(name=TRANSFER_TASK, bind=True, acks_late=True, reject_on_worker_lost=True)
 def transfer(self, job_id: str) -> str:
     """Run one transfer job; returns its final status."""
+    with _handed_back_if_redis_is_lost("job", job_id):
+        return _run_transfer(self, job_id)
+
+
+def _run_transfer(self, job_id: str) -> str:
     store, storage = _store(), get_storage(settings)
     job = None
     try:
@@ -97,8 +121,8 @@ def transfer(self, job_id: str) -> str:
             return "canceled"
         photo = storage.get(job.tenant, job.id, "input/photo")
         shape = storage.get(job.tenant, job.id, "input/shape.glb")
-    except TRANSIENT + (OSError,) as err:
-        if isinstance(err, OSError) and job is not None and self.request.retries >= settings.task_max_retries:
+    except OSError as err:
+        if job is not None and self.request.retries >= settings.task_max_retries:
             return _storage_failed(job, "the inputs could not be read from storage", err)
         raise _retry(self, err) from err  # nothing computed yet: run the task again later
     if photo is None or shape is None:
@@ -139,8 +163,8 @@ def transfer(self, job_id: str) -> str:
         store.fail(job, "job_timeout", f"the job ran longer than {settings.task_soft_time_limit_s} s")
         _notify(job.id)
         return "failed"
-    except TRANSIENT as err:  # Redis away for longer than the worker's client waits
-        raise _retry(self, err) from err
+    except TRANSIENT:  # Redis away for longer than the worker's client waits: see the task
+        raise
     except Exception:
         log.exception("job %s failed", job.id)
         store.fail(job, "internal_error", f"the transfer failed inside the worker; quote job id {job.id}")
@@ -201,7 +225,8 @@ def webhook(self, job_id: str) -> str:
     from api.schemas import TransferPublic
     from api.webhook import CallbackURLError, deliver, resolve_callback
 
-    job = _store().get(job_id)
+    with _handed_back_if_redis_is_lost("webhook", job_id):
+        job = _store().get(job_id)
     if job is None or not job.options.get("callback_url"):
         return "skipped"
     url = job.options["callback_url"]

@@ -102,6 +102,9 @@ def test_redis_away_longer_than_the_worker_waits_loses_no_job(aof_stack, tmp_pat
             assert done["status"] == "succeeded", done
             (tmp_path / "r.glb").write_bytes(c.get(f"/transfer/{job['id']}/result.glb").content)
         assert validate_gltf(tmp_path / "r.glb")["numErrors"] == 0
+        # The same worker ran it again: its main process came through the outage.
+        assert s.worker.poll() is None, s.worker_log.read_text()[-3000:]
+        assert "Unrecoverable error" not in s.worker_log.read_text()
     finally:
         s.env.pop("TMT_WORKER_REDIS_PATIENCE_S")
         s.stop_worker()  # the fixture's heal() starts one with the usual settings
