@@ -9,8 +9,9 @@ Keys (all under ``tmt:``):
 - ``expiry``: a sorted set of ``<tenant>/<id>`` by the time a finished job expires (the sweep removes them).
 - ``metrics:jobs``, ``metrics:stages``: counters for ``/metrics``.
 - ``worker:<host>:<pid>``: a worker process's heartbeat (with its model hashes), a TTL key.
-- ``events:<id>``: a pub/sub channel; every change of the record publishes its status there, so a
-  request waiting on the job (``GET /transfer/{id}?wait=``, the event stream) wakes at once.
+- ``events:<id>``: a pub/sub channel; every change of the record publishes ``<status> <version>`` there
+  (a delete publishes ``deleted``), so a request waiting on the job (``GET /transfer/{id}?wait=``, the
+  event stream) wakes at once, and only when the change is one it waits for.
 
 Status changes go through one Lua script that checks the current status first, so a canceled job
 is never flipped back to running or succeeded by a worker that had not noticed yet, and a re-run of a
@@ -76,7 +77,8 @@ if new ~= '' and new ~= status then
     redis.call('ZADD', KEYS[4], ARGV[5], ARGV[4])
   end
 end
-redis.call('PUBLISH', 'tmt:events:' .. ARGV[3], redis.call('HGET', KEYS[1], 'status'))
+local now = redis.call('HMGET', KEYS[1], 'status', 'version')
+redis.call('PUBLISH', 'tmt:events:' .. ARGV[3], now[1] .. ' ' .. (now[2] or '0'))
 return 'ok'
 """
 

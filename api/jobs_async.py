@@ -88,17 +88,35 @@ class AsyncJobStore:
             await queue_delete(pipe, job).execute()
 
 
+class _Waiter:
+    """One waiting request: its event, and which changes it waits for."""
+
+    __slots__ = ("after_version", "event", "every_change")
+
+    def __init__(self, after_version: int | None, every_change: bool) -> None:
+        self.event = asyncio.Event()
+        self.after_version = after_version
+        self.every_change = every_change
+
+    def wants(self, status: str, version: int | None) -> bool:
+        if self.every_change or version is None or status in TERMINAL:
+            return True  # version None: the job was deleted, or a message this code does not know
+        return self.after_version is not None and version > self.after_version
+
+
 class JobEvents:
     """Wakes the requests waiting on a job when its record changes.
 
     One pub/sub connection per API process, subscribed to every job's channel, fans the messages out to
-    the waiting requests; a wait costs no Redis traffic until something happens. A lost connection wakes
-    every waiter (each re-reads the record, so nothing is missed) and the listener reconnects.
+    the waiting requests; a wait costs no Redis traffic until something happens. A message carries the
+    job's status and version, so a long poll is woken only by a change that settles it, not by each of a
+    job's progress updates (about ten, each of which would cost a re-read). A lost connection wakes every
+    waiter (each re-reads the record, so nothing is missed) and the listener reconnects.
     """
 
     def __init__(self, url: str) -> None:
         self.url = url
-        self._waiters: dict[str, set[asyncio.Event]] = {}
+        self._waiters: dict[str, set[_Waiter]] = {}
         self._subscribed = asyncio.Event()
         self._listener: asyncio.Task | None = None
 
@@ -111,7 +129,7 @@ class JobEvents:
                     self._subscribed.set()
                     async for message in pubsub.listen():
                         if message.get("type") == "pmessage":
-                            self._wake(message["channel"].rsplit(":", 1)[-1])
+                            self._wake(message["channel"].rsplit(":", 1)[-1], message["data"])
             except (redis.ConnectionError, redis.TimeoutError, OSError) as err:
                 log.warning("job events: Redis connection lost (%s); reconnecting", err)
             finally:
@@ -121,34 +139,43 @@ class JobEvents:
                     await client.aclose()
             await asyncio.sleep(RECONNECT_S)
 
-    def _wake(self, job_id: str) -> None:
-        for event in self._waiters.get(job_id, ()):
-            event.set()
+    def _wake(self, job_id: str, data: str) -> None:
+        waiting = self._waiters.get(job_id)
+        if not waiting:
+            return
+        status, _, version = data.partition(" ")
+        number = int(version) if version.isdigit() else None
+        for waiter in waiting:
+            if waiter.wants(status, number):
+                waiter.event.set()
 
     def _wake_all(self) -> None:
-        for events in self._waiters.values():
-            for event in events:
-                event.set()
+        for waiting in self._waiters.values():
+            for waiter in waiting:
+                waiter.event.set()
 
     def _ensure_listener(self) -> None:
         if self._listener is None or self._listener.done():
             self._listener = asyncio.get_running_loop().create_task(self._listen())
 
     @contextlib.asynccontextmanager
-    async def watch(self, job_id: str) -> AsyncIterator[asyncio.Event]:
-        """An event set whenever the job's record may have changed; read the record after entering, so
-        no change falls between the read and the subscription."""
+    async def watch(
+        self, job_id: str, *, after_version: int | None = None, every_change: bool = True
+    ) -> AsyncIterator[asyncio.Event]:
+        """An event set whenever the job's record may have changed (with ``every_change=False``: only
+        when it ended, was deleted, or passed ``after_version``). Read the record after entering, so no
+        change falls between the read and the subscription."""
         self._ensure_listener()
-        event = asyncio.Event()
-        self._waiters.setdefault(job_id, set()).add(event)
+        waiter = _Waiter(after_version, every_change)
+        self._waiters.setdefault(job_id, set()).add(waiter)
         try:
             with contextlib.suppress(TimeoutError):  # not subscribed yet (Redis away): the recheck covers it
                 await asyncio.wait_for(self._subscribed.wait(), 2.0)
-            yield event
+            yield waiter.event
         finally:
             waiting = self._waiters.get(job_id)
             if waiting is not None:
-                waiting.discard(event)
+                waiting.discard(waiter)
                 if not waiting:
                     del self._waiters[job_id]
 
@@ -176,7 +203,7 @@ async def wait_until_settled(
     ``wait_s`` seconds; None if it is gone."""
     loop = asyncio.get_running_loop()
     deadline = loop.time() + wait_s
-    async with events.watch(job_id) as changed:
+    async with events.watch(job_id, after_version=after_version, every_change=False) as changed:
         while True:
             changed.clear()  # before the read: a change during it sets the event again
             job = await store.get(job_id, tenant)

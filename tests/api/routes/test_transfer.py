@@ -164,3 +164,49 @@ def test_long_poll_after_version_answers_at_the_next_change(client, settings, re
     started = time.monotonic()
     assert client.get(f"/transfer/{job['id']}", params=params).json()["status"] == "running"
     assert time.monotonic() - started < 1.0
+
+
+def test_long_poll_is_not_woken_by_progress_updates(client, settings, redis_server):
+    """A plain long poll (no ``after_version``) waits for the job's end: the job's progress updates, about
+    ten per job, do not make the API re-read the record (Redis MONITOR counts the reads), and the end
+    still answers it within a moment."""
+    import threading
+
+    from api.jobs import JobStore
+
+    job = client.post("/transfer", files=sample_files()).json()
+    store = JobStore(redis_server.client, settings.job_ttl_s)
+    assert store.start(store.get(job["id"]))
+    running = store.get(job["id"])
+    reads: list[str] = []
+    watching = threading.Event()
+
+    def monitor() -> None:
+        with redis_server.client.monitor() as m:
+            watching.set()
+            for command in m.listen():
+                if command["command"] == "ECHO monitor-done":
+                    return
+                if command["command"].startswith("HGETALL") and job["id"] in command["command"]:
+                    reads.append(command["command"])
+
+    with ThreadPoolExecutor(2) as pool:
+        monitored = pool.submit(monitor)
+        assert watching.wait(5)
+        waiting = pool.submit(client.get, f"/transfer/{job['id']}", params={"wait": 20})
+        time.sleep(0.5)  # the wait's first read is done
+        before = len(reads)
+        for i in range(8):
+            assert store.progress(running, f"stage{i}", (i + 1) / 10)
+            time.sleep(0.05)
+        time.sleep(0.3)
+        during = len(reads) - before
+        ended = time.monotonic()
+        assert store.fail(running, "internal_error", "stopped by the test")
+        r = waiting.result(timeout=30)
+        answered = time.monotonic() - ended
+        redis_server.client.echo("monitor-done")
+        monitored.result(timeout=10)
+    assert before >= 1  # the wait read the record when it began
+    assert during == 0, reads
+    assert r.json()["status"] == "failed" and answered < 1.5, answered
