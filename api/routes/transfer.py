@@ -18,7 +18,7 @@ from pydantic import ValidationError
 from api.deps import AsyncStoreDep, CeleryDep, EventsDep, SettingsDep, StorageDep, StoreDep, TenantDep
 from api.errors import ApiError, not_found, unavailable
 from api.jobs import TERMINAL, IdempotencyConflict, Job, JobLimitError
-from api.jobs_async import AsyncJobStore, JobEvents, settled, wait_until_settled
+from api.jobs_async import AsyncJobStore, JobEvents, wait_until_settled
 from api.queue import TRANSFER_TASK
 from api.schemas import ErrorBody, TransferCreate, TransferPublic, TransfersPublic
 from api.uploads import check_filename, check_photo, check_shape
@@ -218,11 +218,12 @@ async def get_transfer(
     ] = None,
 ) -> TransferPublic:
     """A job's status, progress, error and result links."""
-    job = await _owned_async(store, job_id, tenant.name)
-    if wait > 0 and not settled(job, after_version):
-        job = await wait_until_settled(store, events, job_id, tenant.name, wait, after_version)
-        if job is None:  # deleted while we waited
-            raise not_found()
+    if wait <= 0:
+        return TransferPublic.from_job(await _owned_async(store, job_id, tenant.name))
+    # Its first read answers at once for a settled job: no separate read before it.
+    job = await wait_until_settled(store, events, job_id, tenant.name, wait, after_version)
+    if job is None:  # no such job, another tenant's, or deleted while we waited
+        raise not_found()
     return TransferPublic.from_job(job)
 
 

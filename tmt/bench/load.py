@@ -14,6 +14,7 @@ the workers' peak memory (process trees, sampled), and the CPU the machine spent
 
 from __future__ import annotations
 
+import http.client
 import json
 import shutil
 import statistics
@@ -23,6 +24,7 @@ import threading
 import time
 from datetime import datetime
 from pathlib import Path
+from urllib.parse import urlsplit
 
 from tmt.bench.service import KEY, SAMPLES, CpuMeter, LocalService, cpu_context, percentile_ms
 
@@ -60,6 +62,44 @@ def _upload(options: str) -> tuple[bytes, dict[str, str]]:
     return request.read(), {"Content-Type": request.headers["Content-Type"]}
 
 
+class _Http:
+    """One client's keep-alive connection, on the standard library's HTTP client rather than httpx: the
+    load generator shares the service's two cores, and httpx spent about three times the CPU per request
+    (0.76 against 0.21 ms for a poll, 2.19 against 0.73 ms for a submission, on this machine)."""
+
+    ERRORS = (OSError, http.client.HTTPException)
+
+    def __init__(self, url: str, headers: dict[str, str], timeout_s: float = 60.0) -> None:
+        parts = urlsplit(url)
+        self.host, self.port, self.headers, self.timeout_s = parts.hostname, parts.port, headers, timeout_s
+        self.conn: http.client.HTTPConnection | None = None
+
+    def connect(self) -> None:
+        self.conn = http.client.HTTPConnection(self.host, self.port, timeout=self.timeout_s)
+        self.conn.connect()
+
+    def request(
+        self, method: str, path: str, body: bytes | None = None, headers: dict[str, str] | None = None
+    ) -> tuple[int, dict[str, str], bytes]:
+        """Status, headers (lower-case names) and body; a failed request drops the connection, so the
+        next one opens a fresh one."""
+        if self.conn is None:
+            self.connect()
+        try:
+            self.conn.request(method, path, body=body, headers=self.headers | (headers or {}))
+            response = self.conn.getresponse()
+            data = response.read()
+        except self.ERRORS:
+            self.close()
+            raise
+        return response.status, {k.lower(): v for k, v in response.getheaders()}, data
+
+    def close(self) -> None:
+        if self.conn is not None:
+            self.conn.close()
+            self.conn = None
+
+
 class _Clients:
     def __init__(self, url: str, jobs: int, poll_s: float, previews: bool, wait_s: float = 0.0) -> None:
         self.url, self.jobs, self.poll_s, self.wait_s = url, jobs, poll_s, wait_s
@@ -82,43 +122,52 @@ class _Clients:
             return True
 
     def run_one_client(self, delay_s: float = 0.0, ready: threading.Barrier | None = None) -> None:
-        import httpx
-
-        # Every client is made before any submits: making one (its TLS context) holds this process's GIL
-        # for tens of milliseconds, which sibling threads' timed requests would otherwise wait out.
-        with httpx.Client(base_url=self.url, headers={"Authorization": f"Bearer {KEY}"}, timeout=60) as c:
-            if ready is not None:
-                ready.wait()
-            time.sleep(delay_s)
+        # Every client connects before any submits, so no timed request waits out a sibling's connect.
+        c = _Http(self.url, {"Authorization": f"Bearer {KEY}"})
+        try:
+            c.connect()
+        except _Http.ERRORS as err:
+            with self.lock:
+                self.errors.append(f"connect: {type(err).__name__}: {err}")
+        if ready is not None:
+            ready.wait()
+        time.sleep(delay_s)
+        try:
             while self._take():
                 try:
                     self._one(c)
-                except httpx.HTTPError as err:
+                except _Http.ERRORS as err:
                     with self.lock:
                         self.errors.append(f"{type(err).__name__}: {err}")
+        finally:
+            c.close()
 
-    def _one(self, c) -> None:
+    def _one(self, c: _Http) -> None:
         t = time.perf_counter()
-        r = c.post("/transfer", content=self.body, headers=self.body_headers)
+        status, headers, data = c.request("POST", "/transfer", self.body, self.body_headers)
         took = time.perf_counter() - t
-        timing = _server_timing(r.headers.get("server-timing", ""))
+        timing = _server_timing(headers.get("server-timing", ""))
         with self.lock:
             self.submit_s.append(took)
             if "app" in timing:
                 self.submit_server_s.append(timing.pop("app") / 1000.0)
             for phase, ms in timing.items():
                 self.phases.setdefault(phase, []).append(ms / 1000.0)
-        if r.status_code != 202:
+        if status != 202:
             with self.lock:
-                self.errors.append(f"submit: HTTP {r.status_code} {r.text[:200]}")
+                self.errors.append(f"submit: HTTP {status} {data[:200].decode(errors='replace')}")
             return
-        job_id = r.json()["id"]
+        job_id = json.loads(data)["id"]
+        path = f"/transfer/{job_id}" + (f"?wait={self.wait_s:g}" if self.wait_s > 0 else "")
         while True:
-            if self.wait_s > 0:
-                job = c.get(f"/transfer/{job_id}", params={"wait": self.wait_s}).json()
-            else:
+            if self.wait_s <= 0:
                 time.sleep(self.poll_s)
-                job = c.get(f"/transfer/{job_id}").json()
+            status, _, data = c.request("GET", path)
+            if status != 200:
+                with self.lock:
+                    self.errors.append(f"poll: HTTP {status} {data[:200].decode(errors='replace')}")
+                return
+            job = json.loads(data)
             if job["status"] in ("succeeded", "failed", "canceled"):
                 break
         with self.lock:
