@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import asyncio
-import functools
 import hashlib
 import json
 import logging
@@ -89,9 +88,24 @@ async def _withdraw(store: AsyncJobStore, storage, job: Job) -> None:
         await anyio.to_thread.run_sync(storage.delete_job, job.tenant, job.id)
 
 
-def _store_inputs(storage, job: Job, photo: bytes, shape: bytes) -> None:
-    storage.put(job.tenant, job.id, "input/photo", photo)
-    storage.put(job.tenant, job.id, "input/shape.glb", shape)
+class _StorageFailed(Exception):
+    """The inputs could not be written (told apart from the broker's errors, which come after)."""
+
+    def __init__(self, error: OSError) -> None:
+        super().__init__(str(error))
+        self.error = error
+
+
+def _store_and_queue(storage, celery, job: Job, photo: bytes, shape: bytes, clock: _PhaseClock) -> None:
+    """Write the inputs, then queue the job's message: the message only once its inputs are there."""
+    try:
+        storage.put(job.tenant, job.id, "input/photo", photo)
+        storage.put(job.tenant, job.id, "input/shape.glb", shape)
+    except OSError as err:
+        raise _StorageFailed(err) from err
+    clock.lap("storage")
+    celery.send_task(TRANSFER_TASK, args=[job.id], task_id=job.id)
+    clock.lap("queue")
 
 
 @router.post(
@@ -162,16 +176,14 @@ async def submit_transfer(
         ) from None
     if created:
         try:
-            await anyio.to_thread.run_sync(_store_inputs, storage, job, photo_bytes, shape_bytes)
-            clock.lap("storage")
-        except OSError as err:
+            # One trip to a thread for both blocking steps: under load each trip waits for a busy core.
+            await anyio.to_thread.run_sync(
+                _store_and_queue, storage, celery, job, photo_bytes, shape_bytes, clock
+            )
+        except _StorageFailed as failed:
             await _withdraw(store, storage, job)
-            log.warning("storage not writable, job %s withdrawn: %s", job.id, err)
-            raise unavailable("storage_unavailable", "the artifact storage", err.strerror) from None
-        try:
-            send = functools.partial(celery.send_task, TRANSFER_TASK, args=[job.id], task_id=job.id)
-            await anyio.to_thread.run_sync(send)
-            clock.lap("queue")
+            log.warning("storage not writable, job %s withdrawn: %s", job.id, failed.error)
+            raise unavailable("storage_unavailable", "the artifact storage", failed.error.strerror) from None
         except Exception:
             await _withdraw(store, storage, job)
             raise  # the handlers answer 503 queue_unavailable for the broker, 500 for anything else
