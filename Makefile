@@ -8,7 +8,7 @@ PY := $(VENV)/bin/python
 export PYOPENGL_PLATFORM := egl
 export TMT_CACHE_DIR ?= $(CURDIR)/.cache/tmt
 
-.PHONY: help setup setup-train setup-bench demo test lint bench audit eval eval-quick ablations clean
+.PHONY: help setup setup-train setup-bench demo test lint bench audit audit-latest eval eval-quick ablations clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  %-12s %s\n", $$1, $$2}'
@@ -39,6 +39,9 @@ setup-bench: $(VENV)-bench/.installed  ## schemathesis and pip-audit, in their o
 
 audit: setup-bench  ## pip-audit on the lock files (needs PyPI's JSON API or OSV)
 	$(VENV)-bench/bin/pip-audit -r requirements.lock -r requirements-train.lock --no-deps --disable-pip
+
+audit-latest:  ## the pins against PyPI's advisories for each project's latest release (where pip-audit cannot ask)
+	python3 scripts/audit_latest.py requirements.lock requirements-train.lock --json out/audit.json
 
 demo: setup  ## the main job on the bundled sample, through the service (redis, worker, API on loopback)
 	$(VENV)/bin/tmt demo --service --out out/demo
