@@ -99,9 +99,9 @@ class _Waiter:
         self.every_change = every_change
 
     def wants(self, status: str, version: int | None) -> bool:
-        if self.every_change or version is None or status in TERMINAL:
+        if self.every_change or version is None:
             return True  # version None: the job was deleted, or a message this code does not know
-        return self.after_version is not None and version > self.after_version
+        return settles(status, version, self.after_version)
 
 
 class JobEvents:
@@ -186,9 +186,9 @@ class JobEvents:
                 await self._listener
 
 
-def settled(job: Job, after_version: int | None) -> bool:
+def settles(status: str, version: int, after_version: int | None) -> bool:
     """Whether a long poll can answer: the job has ended, or changed since the version the caller saw."""
-    return job.status in TERMINAL or (after_version is not None and job.version > after_version)
+    return status in TERMINAL or (after_version is not None and version > after_version)
 
 
 async def wait_until_settled(
@@ -208,7 +208,7 @@ async def wait_until_settled(
             changed.clear()  # before the read: a change during it sets the event again
             job = await store.get(job_id, tenant)
             remaining = deadline - loop.time()
-            if job is None or settled(job, after_version) or remaining <= 0:
+            if job is None or settles(job.status, job.version, after_version) or remaining <= 0:
                 return job
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(changed.wait(), min(remaining, RECHECK_S))
