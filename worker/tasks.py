@@ -110,7 +110,7 @@ def transfer(self, job_id: str) -> str:
         return _run_transfer(self, job_id)
 
 
-def _run_transfer(self, job_id: str) -> str:
+def _run_transfer(task, job_id: str) -> str:
     store, storage = _store(), get_storage(settings)
     job = None
     try:
@@ -122,9 +122,9 @@ def _run_transfer(self, job_id: str) -> str:
         photo = storage.get(job.tenant, job.id, "input/photo")
         shape = storage.get(job.tenant, job.id, "input/shape.glb")
     except OSError as err:
-        if job is not None and self.request.retries >= settings.task_max_retries:
+        if job is not None and task.request.retries >= settings.task_max_retries:
             return _storage_failed(job, "the inputs could not be read from storage", err)
-        raise _retry(self, err) from err  # nothing computed yet: run the task again later
+        raise _retry(task, err) from err  # nothing computed yet: run the task again later
     if photo is None or shape is None:
         store.fail(job, "input_missing", "the uploaded files are no longer in storage")
         return "failed"

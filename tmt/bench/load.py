@@ -121,14 +121,17 @@ class _Clients:
             self.next += 1
             return True
 
+    def _error(self, message: str) -> None:
+        with self.lock:
+            self.errors.append(message)
+
     def run_one_client(self, delay_s: float = 0.0, ready: threading.Barrier | None = None) -> None:
         # Every client connects before any submits, so no timed request waits out a sibling's connect.
         c = _Http(self.url, {"Authorization": f"Bearer {KEY}"})
         try:
             c.connect()
         except _Http.ERRORS as err:
-            with self.lock:
-                self.errors.append(f"connect: {type(err).__name__}: {err}")
+            self._error(f"connect: {type(err).__name__}: {err}")
         if ready is not None:
             ready.wait()
         time.sleep(delay_s)
@@ -137,8 +140,7 @@ class _Clients:
                 try:
                     self._one(c)
                 except _Http.ERRORS as err:
-                    with self.lock:
-                        self.errors.append(f"{type(err).__name__}: {err}")
+                    self._error(f"{type(err).__name__}: {err}")
         finally:
             c.close()
 
@@ -154,8 +156,7 @@ class _Clients:
             for phase, ms in timing.items():
                 self.phases.setdefault(phase, []).append(ms / 1000.0)
         if status != 202:
-            with self.lock:
-                self.errors.append(f"submit: HTTP {status} {data[:200].decode(errors='replace')}")
+            self._error(f"submit: HTTP {status} {data[:200].decode(errors='replace')}")
             return
         job_id = json.loads(data)["id"]
         path = f"/transfer/{job_id}" + (f"?wait={self.wait_s:g}" if self.wait_s > 0 else "")
@@ -164,8 +165,7 @@ class _Clients:
                 time.sleep(self.poll_s)
             status, _, data = c.request("GET", path)
             if status != 200:
-                with self.lock:
-                    self.errors.append(f"poll: HTTP {status} {data[:200].decode(errors='replace')}")
+                self._error(f"poll: HTTP {status} {data[:200].decode(errors='replace')}")
                 return
             job = json.loads(data)
             if job["status"] in ("succeeded", "failed", "canceled"):
