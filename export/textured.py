@@ -11,8 +11,12 @@ Layout (glTF 2.0, one scene):
   metallic-roughness and normal textures (PNG, embedded once each) tiled at the material's physical size
   by ``KHR_texture_transform`` (``scale = 1 / tile_size_m``), ``KHR_materials_sheen`` for fabrics and
   ``KHR_materials_clearcoat`` where the spec has a clear coat, ``extras = {"material_id", "category"}``;
-* ``KHR_materials_variants``: variant ``k`` is every part's rank-``k`` material (0 = the chosen one,
-  which is also each primitive's default ``material``).
+* ``KHR_materials_variants``: first the rank variants, variant ``k`` being every part's rank-``k``
+  material (0 = the chosen one, which is also each primitive's default ``material``); then, with
+  ``part_variants``, one variant per part and ranked material, named ``"<part>: <material name>"``
+  and mapped on that part's primitive only. Selecting one in a viewer that follows the extension gives
+  the default (chosen) materials with that one part changed; ``<model-viewer>`` leaves the primitives a
+  variant does not map as they are, so the web page composes one choice per part from them.
 
 Encoded PNGs are kept in a small per-process LRU keyed by material, so a worker that exports many
 results re-encodes only materials it has not used recently.
@@ -38,7 +42,14 @@ from tmt.shapes.model import Part, Shape
 from tmt.shapes.primitives import shading_normals
 from tmt.shapes.uv import box_project_uv, has_uv
 
-__all__ = ["PartMaterials", "clear_png_cache", "encoded_maps", "textured_glb", "write_textured_glb"]
+__all__ = [
+    "PartMaterials",
+    "clear_png_cache",
+    "encoded_maps",
+    "part_variant_name",
+    "textured_glb",
+    "write_textured_glb",
+]
 
 # REPEAT wrapping (the glTF default, written out for readers that want it explicit) with mipmaps.
 SAMPLER = {"magFilter": 9729, "minFilter": 9987, "wrapS": 10497, "wrapT": 10497}
@@ -241,12 +252,40 @@ def _primitive_arrays(part: Part, matrix: np.ndarray | None) -> dict[str, np.nda
     }
 
 
-def _mappings(ranked: list[int], index: dict[int, int]) -> list[dict[str, Any]]:
-    """KHR_materials_variants mappings: one per distinct material, listing the ranks that use it."""
+def _mappings(ranked: list[int], index: dict[int, int], own: list[int] | None = None) -> list[dict[str, Any]]:
+    """KHR_materials_variants mappings: one per distinct material, listing the variants that use it.
+
+    ``ranked[k]`` is mapped to rank variant ``k`` and, when ``own`` is given, to this part's own
+    variant ``own[k]`` too.
+    """
     by_material: dict[int, list[int]] = {}
     for rank, mid in enumerate(ranked):
         by_material.setdefault(index[mid], []).append(rank)
-    return [{"material": m, "variants": ranks} for m, ranks in by_material.items()]
+        if own is not None and own[rank] not in by_material[index[mid]]:
+            by_material[index[mid]].append(own[rank])
+    return [{"material": m, "variants": variants} for m, variants in by_material.items()]
+
+
+def part_variant_name(part_name: str, material_name: str) -> str:
+    """The name of the variant that gives one part one material (the web page builds the same)."""
+    return f"{part_name}: {material_name}"
+
+
+def _part_variants(
+    shape: Shape, ranked: list[list[int]], library: Library, first: int
+) -> tuple[list[str], list[list[int]]]:
+    """Names of the per-part variants and, per part, the variant index of each ranked material (a
+    material ranked twice for one part has one variant)."""
+    names: list[str] = []
+    own: list[list[int]] = []
+    for part, ranks in zip(shape.parts, ranked):
+        index: dict[int, int] = {}
+        for mid in ranks:
+            if mid not in index:
+                index[mid] = first + len(names)
+                names.append(part_variant_name(part.name, library.specs[mid].name))
+        own.append([index[mid] for mid in ranks])
+    return names, own
 
 
 # ---------------------------------------------------------------------------------------------- writing
@@ -282,6 +321,7 @@ def textured_glb(
     library: Library,
     *,
     variant_names: Sequence[str] | None = None,
+    part_variants: bool = True,
 ) -> bytes:
     """The GLB bytes of ``shape`` with its parts' library materials and variants (deterministic).
 
@@ -294,6 +334,8 @@ def textured_glb(
         Source of specs and maps (``library.specs[i]``, ``library.maps(i)``).
     variant_names : names of the variants by rank; default ``"best", "alternative 1", ...``.
         Needs at least as many names as the longest ranking; extra names are ignored.
+    part_variants : also write one variant per part and ranked material (``"<part>: <material name>"``,
+        after the rank variants), so that a viewer can change one part at a time.
 
     Raises
     ------
@@ -308,11 +350,20 @@ def textured_glb(
     if len(names) < n_ranks:
         raise ValueError(f"{len(names)} variant names for {n_ranks} ranks")
 
+    names = [str(n) for n in names[:n_ranks]]
+    own: list[list[int]] | None = None
+    if part_variants:
+        extra, own = _part_variants(shape, ranked, library, len(names))
+        names += extra
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise ValueError(f"variant names must be unique; repeated: {repeated}")
+
     b = _Builder()
     used_ids = list(dict.fromkeys(i for r in ranked for i in r))  # first-use order: deterministic
     index, used = _add_materials(b, library, used_ids)
     children = []
-    for part, ranks in zip(shape.parts, ranked):
+    for k, (part, ranks) in enumerate(zip(shape.parts, ranked)):
         matrix = _node_matrix(part.transform)
         arrays = _primitive_arrays(part, matrix)
         attrs = {
@@ -324,7 +375,11 @@ def textured_glb(
             "indices": b.add_accessor(arrays["indices"], target=ELEMENT_ARRAY_BUFFER),
             "mode": 4,
             "material": index[ranks[0]],
-            "extensions": {"KHR_materials_variants": {"mappings": _mappings(ranks, index)}},
+            "extensions": {
+                "KHR_materials_variants": {
+                    "mappings": _mappings(ranks, index, None if own is None else own[k])
+                }
+            },
         }
         mesh = b.add_mesh(part.name, [prim])
         children.append(
@@ -339,7 +394,7 @@ def textured_glb(
         shape.name, children=children, extras={"category": shape.category, "family": shape.family}
     )
     b.add_scene([root], name=shape.name)
-    b.root_extensions["KHR_materials_variants"] = {"variants": [{"name": str(n)} for n in names[:n_ranks]]}
+    b.root_extensions["KHR_materials_variants"] = {"variants": [{"name": n} for n in names]}
     for ext in used | {"KHR_materials_variants"}:
         b.use_extension(ext)
     return b.to_bytes()
@@ -352,9 +407,10 @@ def write_textured_glb(
     path: str | Path | None = None,
     *,
     variant_names: Sequence[str] | None = None,
+    part_variants: bool = True,
 ) -> bytes:
     """Write :func:`textured_glb` of the arguments to ``path`` (skipped when None); return the bytes."""
-    data = textured_glb(shape, materials, library, variant_names=variant_names)
+    data = textured_glb(shape, materials, library, variant_names=variant_names, part_variants=part_variants)
     if path is not None:
         Path(path).write_bytes(data)
     return data

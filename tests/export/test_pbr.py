@@ -85,8 +85,9 @@ def test_textured_glb_validates_and_reads_back(tmp_path, library, category, seed
     assert set(doc["extensionsUsed"]) == MATERIAL_EXTENSIONS
     assert "extensionsRequired" not in doc
     n_ranks = max(len(m.ranked()) for m in mats)
-    variants = doc["extensions"]["KHR_materials_variants"]["variants"]
-    assert [v["name"] for v in variants] == ["best"] + [f"alternative {k}" for k in range(1, n_ranks)]
+    variants = [v["name"] for v in doc["extensions"]["KHR_materials_variants"]["variants"]]
+    per_part = [f"{p.name}: {library.specs[i].name}" for p, m in zip(shape.parts, mats) for i in m.ranked()]
+    assert variants == ["best"] + [f"alternative {k}" for k in range(1, n_ranks)] + per_part
 
     # Parts: named, labelled children of a root named after the shape.
     root = doc["nodes"][doc["scenes"][doc["scene"]]["nodes"][0]]
@@ -135,7 +136,8 @@ def test_textured_glb_validates_and_reads_back(tmp_path, library, category, seed
     sampler = doc["samplers"][0]
     assert sampler["minFilter"] == 9987 and sampler["wrapS"] == sampler["wrapT"] == 10497
 
-    # Primitives: full attribute set, chosen material by default, every rank mapped to its variant.
+    # Primitives: full attribute set, chosen material by default, every rank mapped to its variant, and
+    # the part's own variants ("<part>: <material>") to their materials, on this primitive only.
     for node, part, pm in zip(nodes, shape.parts, mats):
         mesh = doc["meshes"][node["mesh"]]
         assert mesh["name"] == part.name
@@ -148,7 +150,8 @@ def test_textured_glb_validates_and_reads_back(tmp_path, library, category, seed
             for m in prim["extensions"]["KHR_materials_variants"]["mappings"]
             for rank in m["variants"]
         }
-        assert mapped == {rank: by_id[mid] for rank, mid in enumerate(pm.ranked())}
+        own = {variants.index(f"{part.name}: {library.specs[mid].name}"): by_id[mid] for mid in pm.ranked()}
+        assert mapped == {**{rank: by_id[mid] for rank, mid in enumerate(pm.ranked())}, **own}
         uv = _accessor(doc, binary, prim["attributes"]["TEXCOORD_0"])
         assert np.allclose(uv[:, 0], part.mesh.visual.uv[:, 0], atol=1e-6)  # metres, not tiles
 
@@ -165,7 +168,26 @@ def test_variant_names_and_argument_checks(library):
     mats = [PartMaterials(pool[0], [pool[1]]) for _ in shape.parts]
     doc, _ = _parse(write_textured_glb(shape, mats, library, variant_names=["ours", "runner-up", "unused"]))
     names = [v["name"] for v in doc["extensions"]["KHR_materials_variants"]["variants"]]
-    assert names == ["ours", "runner-up"]
+    assert (
+        names[:2] == ["ours", "runner-up"]
+        and names[2] == f"{shape.parts[0].name}: {library.specs[pool[0]].name}"
+    )
+    doc, _ = _parse(
+        write_textured_glb(shape, mats, library, variant_names=["ours", "runner-up"], part_variants=False)
+    )
+    assert [v["name"] for v in doc["extensions"]["KHR_materials_variants"]["variants"]] == [
+        "ours",
+        "runner-up",
+    ]
+    prim = doc["meshes"][0]["primitives"][0]
+    assert [m["variants"] for m in prim["extensions"]["KHR_materials_variants"]["mappings"]] == [[0], [1]]
+    with pytest.raises(ValueError, match="unique"):
+        write_textured_glb(
+            shape,
+            mats,
+            library,
+            variant_names=["ours", f"{shape.parts[0].name}: {library.specs[pool[0]].name}"],
+        )
     with pytest.raises(ValueError, match="variant names"):
         write_textured_glb(shape, mats, library, variant_names=["only one"])
     with pytest.raises(ValueError, match="parts"):
