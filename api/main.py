@@ -16,7 +16,7 @@ from api import errors
 from api.deps import close_loop_clients, redis_for
 from api.jobs import JobStore
 from api.metrics import RequestMetrics
-from api.routes import health, transfer, web
+from api.routes import health, materials, transfer, web
 from api.storage import get_storage
 from tmt.settings import Settings, get_settings
 
@@ -59,7 +59,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings  # what api.deps.get_settings gives the routes
     errors.install(app)
     app.add_middleware(RequestMetrics)
-    for router in (transfer.router, health.router, web.router):
+    for router in (transfer.router, materials.router, health.router, web.router):
         for route in router.routes:  # each route's one-line docstring is its OpenAPI summary
             if isinstance(route, APIRoute) and not route.summary and route.endpoint.__doc__:
                 route.summary = route.endpoint.__doc__.strip().splitlines()[0]
