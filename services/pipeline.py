@@ -304,7 +304,7 @@ class TransferPipeline:
                     "colour_error": None if error is None else round(error, 2),
                     **({"inherited_from": a.inherited_from} if a.inherited_from else {}),
                     "alternatives": [
-                        {"material_id": m, "category": specs[m].category, "score": round(score, 4)}
+                        {"material_id": m, "material_name": specs[m].name, "category": specs[m].category, "score": round(score, 4)}
                         for m, score in a.alternatives
                     ],
                 }

@@ -38,10 +38,16 @@ def test_submit_poll_download(stack, tmp_path):
         rep = c.get(done["links"]["report"]).json()
         assert rep["category"] == "chair" and len(rep["parts"]) == 8
         assert {"material_id", "material_name", "alternatives"} <= rep["parts"][0].keys()
+        alternative = rep["parts"][0]["alternatives"][0]
+        assert {"material_id", "material_name", "category", "score"} <= alternative.keys()
         assert set(done["links"]["previews"]) >= {"result", "comparison"}
-        for link in done["links"]["previews"].values():
+        sizes = {}
+        for name, link in done["links"]["previews"].items():
             png = c.get(link)
             assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
+            sizes[name] = struct.unpack(">II", png.content[16:24])  # IHDR: width, height
+        # preview_size defaults to 256 (the page test asks for 512)
+        assert sizes["result"] == (256, 256) and sizes["comparison"] == (512, 256), sizes
         assert c.get(f"/transfer/{job['id']}/previews/nope.png").status_code == 404
 
         listed = c.get("/transfer", params={"limit": 5}).json()
