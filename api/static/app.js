@@ -132,28 +132,113 @@ function figure(src, caption) {
   return fig;
 }
 
+// Switching materials. The result GLB has a KHR_materials_variants variant per rank ("best", "alternative 1",
+// ...: every part at once) and one per part and material ("<part>: <material name>", mapped on that part only,
+// export/textured.py). <model-viewer> leaves the parts a variant does not map as they are, so selecting one part's
+// variant after another keeps both choices. model-viewer 4.x has no public call that sets one primitive's
+// material, which is why the choices are variants in the file.
+const choice = { parts: [], queue: Promise.resolve() };
+
+function viewerReady() {
+  const viewer = $("viewer");
+  if (viewer.loaded) return Promise.resolve();
+  return new Promise((ok) => viewer.addEventListener("load", ok, { once: true }));
+}
+
+function applyVariant(name) {
+  // One switch at a time: model-viewer applies only the last of several changes made before it updates.
+  choice.queue = choice.queue.then(viewerReady).then(() => new Promise((done) => {
+    const viewer = $("viewer");
+    if (viewer.variantName === name) { done(); return; }
+    const timer = setTimeout(done, 15000);
+    viewer.addEventListener("variant-applied", () => { clearTimeout(timer); done(); }, { once: true });
+    viewer.variantName = name;
+  }));
+  return choice.queue;
+}
+
+function markChosen(part) {
+  part.buttons.forEach((b, k) => b.setAttribute("aria-pressed", String(k === part.current)));
+}
+
+async function chooseMaterial(part, k) {
+  if (part.current === k) return;
+  const name = `${part.name}: ${part.ranked[k].material_name}`;
+  await viewerReady();
+  if (!$("viewer").availableVariants.includes(name)) { showError(`the result has no variant ${name}`); return; }
+  part.current = k;
+  await applyVariant(name);
+  markChosen(part);
+  document.body.dataset.switched = String(Number(document.body.dataset.switched || 0) + 1);
+}
+
+async function chooseRank(k) {
+  await applyVariant($("variant").options[k].value);
+  for (const part of choice.parts) {
+    if (k < part.ranked.length) part.current = k; // a part ranked fewer materials keeps its choice
+    markChosen(part);
+  }
+  document.body.dataset.switched = String(Number(document.body.dataset.switched || 0) + 1);
+}
+
+function materialButton(m, rank) {
+  const button = document.createElement("button");
+  button.type = "button";
+  button.className = "material";
+  const img = document.createElement("img");
+  img.className = "swatch";
+  img.src = `/materials/${m.material_id}/swatch.png`;  // public: no key, cached by the browser
+  img.alt = "";
+  img.width = img.height = 48;
+  const name = document.createElement("span");
+  name.textContent = m.material_name ?? `material ${m.material_id}`;  // reports before material_name in alternatives
+  const detail = document.createElement("small");
+  detail.textContent = rank === 0 ? `${m.category}, chosen` : `${m.category}, score ${m.score.toFixed(3)}`;
+  button.append(img, name, detail);
+  button.dataset.materialId = m.material_id;
+  return button;
+}
+
+function partRow(p) {
+  const tr = document.createElement("tr");
+  tr.dataset.part = p.name;
+  const part = { name: p.name, current: 0, ranked: [{ material_id: p.material_id, material_name: p.material_name, category: p.category }, ...p.alternatives] };
+  part.buttons = part.ranked.map((m, k) => {
+    const button = materialButton(m, k);
+    button.addEventListener("click", () => chooseMaterial(part, k));
+    return button;
+  });
+  markChosen(part);
+  choice.parts.push(part);
+  const group = document.createElement("div");
+  group.className = "materials";
+  group.setAttribute("role", "group");
+  group.setAttribute("aria-label", `material of ${p.name}`);
+  group.append(...part.buttons);
+  const colour = p.colour_error == null ? "not in view" : p.colour_error.toFixed(1);
+  for (const cell of [p.name, p.label, group, p.confidence.toFixed(3), colour]) {
+    const td = document.createElement("td");
+    td.append(cell);
+    tr.append(td);
+  }
+  return tr;
+}
+
 async function showResult(job) {
   const viewer = $("viewer");
   viewer.addEventListener("load", () => { document.body.dataset.viewer = "loaded"; }, { once: true });
   viewer.addEventListener("error", (e) => showError(`the 3D viewer could not show the result: ${e.detail?.type || "error"}`), { once: true });
+  viewer.variantName = null;
   const glb = await blobOf(job.links.result);
   viewer.src = glb;
   $("download-glb").href = glb;
   const reportUrl = await blobOf(job.links.report);
   $("download-report").href = reportUrl;
   const report = await (await fetch(reportUrl)).json();
-  const rows = report.parts.map((p) => {
-    const tr = document.createElement("tr");
-    const alternatives = p.alternatives.map((a) => `${a.material_id} (${a.category}, ${a.score.toFixed(3)})`).join(", ");
-    const colour = p.colour_error == null ? "not in view" : p.colour_error.toFixed(1);
-    for (const text of [p.name, p.label, `${p.material_name} (${p.category})`, p.confidence.toFixed(3), colour, alternatives]) {
-      const td = document.createElement("td");
-      td.textContent = text;
-      tr.append(td);
-    }
-    return tr;
-  });
-  $("parts").tBodies[0].replaceChildren(...rows);
+  choice.parts = [];
+  $("parts").tBodies[0].replaceChildren(...report.parts.map(partRow));
+  const ranks = Math.max(...choice.parts.map((p) => p.ranked.length));
+  $("variant").replaceChildren(...Array.from({ length: ranks }, (_, k) => new Option(k === 0 ? "best" : `alternative ${k}`)));
   const figures = [figure($("photo-preview").src, "your photo")];
   for (const [name, link] of Object.entries(job.links.previews)) figures.push(figure(await blobOf(link), name.replaceAll("_", " ")));
   $("previews").replaceChildren(...figures);
@@ -174,7 +259,9 @@ $("submit-form").addEventListener("submit", async (e) => {
   form.append("photo", chosen.photo, chosen.photo.name || "photo");
   form.append("shape", chosen.shape, chosen.shape.name || "shape.glb");
   const category = $("category").value;
-  form.append("options", JSON.stringify(category ? { category } : {}));
+  const options = { preview_size: Number($("preview-size").value) };
+  if (category) options.category = category;
+  form.append("options", JSON.stringify(options));
   $("submit").disabled = true;
   setState("submitting");
   try {
@@ -201,5 +288,7 @@ $("submit-form").addEventListener("submit", async (e) => {
     $("submit").disabled = false;
   }
 });
+
+$("variant").addEventListener("change", (e) => chooseRank(e.target.selectedIndex));
 
 setState("idle");

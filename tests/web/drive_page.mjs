@@ -30,6 +30,9 @@ try {
   found.title = await page.title();
   found.modelViewerDefined = await page.evaluate(async () => {
     await customElements.whenDefined("model-viewer");
+    // Full resolution all along: model-viewer otherwise lowers it while frames are slow (the CPU renders
+    // them here), so pictures taken at different times would differ in detail, not only in material.
+    customElements.get("model-viewer").minimumRenderScale = 1;
     return true;
   });
 
@@ -43,7 +46,9 @@ try {
   await page.waitForSelector("body[data-state=failed]");
   found.badUploadError = await page.textContent("#error");
 
-  // The keyboard path: focus "use the bundled sample", Enter; focus moves to submit; Enter.
+  // Previews at 512 px (preview_size), then the keyboard path: focus "use the bundled sample", Enter; focus
+  // moves to submit; Enter.
+  await page.selectOption("#preview-size", "512");
   await page.focus("#use-sample");
   await page.keyboard.press("Enter");
   await page.waitForFunction(() => document.activeElement && document.activeElement.id === "submit");
@@ -72,7 +77,53 @@ try {
   found.partRows = await page.locator("#parts tbody tr").count();
   found.firstPart = await page.locator("#parts tbody tr").first().innerText();
   found.colourErrors = await page.locator("#parts tbody tr td:nth-child(5)").allInnerTexts();
-  found.previews = await page.evaluate(() => [...document.querySelectorAll("#previews img")].map((i) => ({ alt: i.alt, w: i.naturalWidth })));
+  found.previews = await page.evaluate(() => [...document.querySelectorAll("#previews img")].map((i) => ({ alt: i.alt, w: i.naturalWidth, h: i.naturalHeight })));
+
+  // Swatches: every chosen and alternative material's image has loaded.
+  found.swatches = await page.evaluate(() => Promise.all([...document.querySelectorAll("#parts img.swatch")].map((i) =>
+    (i.complete ? Promise.resolve() : new Promise((ok) => { i.onload = i.onerror = ok; })).then(() => ({ src: i.getAttribute("src"), w: i.naturalWidth })))));
+  found.choices = await page.evaluate(() => [...document.querySelectorAll("#parts tbody tr")].map((tr) => ({
+    part: tr.dataset.part,
+    names: [...tr.querySelectorAll("button.material span")].map((s) => s.textContent),
+    pressed: [...tr.querySelectorAll("button.material")].map((b) => b.getAttribute("aria-pressed")),
+  })));
+  // What the viewer really draws: each primitive's active material, read from model-viewer's scene graph
+  // (its primitive list is private: found by its symbol's description, for this check only).
+  const readBack = () => page.evaluate(() => {
+    const model = document.getElementById("viewer").model;
+    const key = Object.getOwnPropertySymbols(model).find((s) => s.description === "primitives");
+    if (!key) return { error: "no primitive list in this model-viewer" };
+    return Object.fromEntries(model[key].map((p) => [p.mesh.name, p.getActiveMaterial().name]));
+  });
+  // The camera settles at once (no framing animation left over from a resize), then a few frames are drawn.
+  const frames = () => page.evaluate(() => new Promise((ok) => {
+    document.getElementById("viewer").jumpCameraToGoal();
+    requestAnimationFrame(() => requestAnimationFrame(() => setTimeout(ok, 300)));
+  }));
+  const pick = async (part, k) => {
+    const button = page.locator(`#parts tr[data-part="${part}"] button.material`).nth(k);
+    await button.click();
+    await page.waitForFunction((el) => el.getAttribute("aria-pressed") === "true", await button.elementHandle());
+    await frames();
+  };
+  // Pictures before, after one switch and after going back, without the viewer's "drag me" hand in them.
+  await page.evaluate(() => document.getElementById("viewer").setAttribute("interaction-prompt", "none"));
+  await frames();
+  await page.locator("#viewer").screenshot({ path: join(outDir, "viewer-before.png") });
+  found.materials = { before: await readBack() };
+  found.variants = await page.evaluate(() => document.getElementById("viewer").availableVariants);
+  await pick("seat_surface", 1);
+  found.materials.seat = await readBack();
+  await page.locator("#viewer").screenshot({ path: join(outDir, "viewer-seat.png") });
+  await pick("back_surface", 1);
+  found.materials.back = await readBack();
+  // All parts at once: back to the best materials.
+  await page.selectOption("#variant", "best");
+  await page.waitForFunction(() => document.body.dataset.switched === "3");
+  await frames();
+  found.materials.best = await readBack();
+  found.pressedAfterBest = await page.evaluate(() => [...document.querySelectorAll("#parts button.material[aria-pressed=true]")].map((b) => b.closest("tr").dataset.part + ":" + b.querySelector("span").textContent));
+  await page.locator("#viewer").screenshot({ path: join(outDir, "viewer-best.png") });
   found.downloadHref = await page.getAttribute("#download-glb", "href");
   found.external = external;
   await page.screenshot({ path: join(outDir, "page.png"), fullPage: true });

@@ -43,12 +43,52 @@ def test_page_from_upload_to_rendered_result(stack, tmp_path):
     assert all(t == "not in view" or float(t) >= 0 for t in found["colourErrors"])
     assert any(t != "not in view" for t in found["colourErrors"])
     assert len(found["previews"]) >= 4 and all(p["w"] > 0 for p in found["previews"]), found["previews"]
+    # The page asked for preview_size 512: API -> worker -> PNGs at 512 px (the default, 256, is checked in
+    # tests/integration/test_transfer.py).
+    sizes = {p["alt"]: (p["w"], p["h"]) for p in found["previews"]}
+    assert sizes["result"] == (512, 512) and sizes["comparison"] == (1024, 512), sizes
     assert found["downloadHref"].startswith("blob:")
     # The viewer drew the model: many colours, not just its flat background.
     shot = np.asarray(Image.open(tmp_path / "viewer.png").convert("RGB"))
     colours = len(np.unique(shot.reshape(-1, 3), axis=0))
     background = (shot == np.array([238, 238, 238])).all(axis=2).mean()
     assert colours > 200 and background < 0.97, (colours, background)
+    _check_material_switch(found, tmp_path)
     # The only failed request is the refused upload above (415); no script errors.
     unexpected = [e for e in found["consoleErrors"] if "status of 415" not in e]
     assert not unexpected, found["consoleErrors"]
+
+
+def _differs(a: np.ndarray, b: np.ndarray) -> float:
+    """Share of pixels whose colour changed by more than a little."""
+    return float((np.abs(a.astype(int) - b.astype(int)).max(axis=2) > 12).mean())
+
+
+def _check_material_switch(found: dict, tmp_path) -> None:
+    """Swatches for every chosen and alternative material; one part flipped to an alternative in the page
+    changes that part's material in the viewer (and only it), a second keeps the first, "best" resets all."""
+    choices = {c["part"]: c for c in found["choices"]}
+    assert len(choices) == 8 and all(len(c["names"]) >= 2 for c in choices.values()), choices
+    assert all(c["pressed"][0] == "true" and "true" not in c["pressed"][1:] for c in choices.values())
+    n_swatches = sum(len(c["names"]) for c in choices.values())
+    assert len(found["swatches"]) == n_swatches and all(s["w"] == 96 for s in found["swatches"]), found[
+        "swatches"
+    ]
+    assert all(s["src"].startswith("/materials/") for s in found["swatches"])
+    chosen = {part: c["names"][0] for part, c in choices.items()}
+    for part, c in choices.items():
+        assert f"{part}: {c['names'][1]}" in found["variants"]
+    m = found["materials"]
+    assert m["before"] == chosen, m["before"]
+    seat, back = choices["seat_surface"]["names"][1], choices["back_surface"]["names"][1]
+    assert m["seat"] == {**chosen, "seat_surface": seat}, m["seat"]
+    assert m["back"] == {**chosen, "seat_surface": seat, "back_surface": back}, m["back"]
+    assert m["best"] == chosen, m["best"]
+    assert sorted(found["pressedAfterBest"]) == sorted(f"{p}:{n}" for p, n in chosen.items())
+    # And the picture changed where the seat is, then came back.
+    before, seat_shot, best_shot = (
+        np.asarray(Image.open(tmp_path / f"viewer-{name}.png").convert("RGB"))
+        for name in ("before", "seat", "best")
+    )
+    changed, restored = _differs(before, seat_shot), _differs(before, best_shot)
+    assert changed > 0.01 and restored < changed / 5, (changed, restored)
