@@ -188,6 +188,15 @@ def test_variant_names_and_argument_checks(library):
             library,
             variant_names=["ours", f"{shape.parts[0].name}: {library.specs[pool[0]].name}"],
         )
+    # A material ranked twice for a part gets one variant of that part, mapped once.
+    twice = [PartMaterials(pool[0], [pool[1], pool[0]])] + mats[1:]
+    doc, _ = _parse(write_textured_glb(shape, twice, library))
+    names = [v["name"] for v in doc["extensions"]["KHR_materials_variants"]["variants"]]
+    part0 = [n for n in names if n.startswith(f"{shape.parts[0].name}: ")]
+    assert len(part0) == 2 and len(names) == len(set(names))
+    prim = doc["meshes"][0]["primitives"][0]
+    mapped = [v for m in prim["extensions"]["KHR_materials_variants"]["mappings"] for v in m["variants"]]
+    assert sorted(mapped) == sorted({0, 1, 2, *(names.index(n) for n in part0)})
     with pytest.raises(ValueError, match="variant names"):
         write_textured_glb(shape, mats, library, variant_names=["only one"])
     with pytest.raises(ValueError, match="parts"):
