@@ -3,7 +3,8 @@ type, the size, the magic bytes, a photo's pixel count from its header, and a GL
 (chunks, JSON, external URIs, node graph, face count, accessor bounds: ``tmt.shapes.glb_io.check_glb``,
 no geometry decoded). The worker checks the rest with the pipeline's own error codes: decoding the
 photo's pixels (``photo_corrupt``, ``photo_no_object``), the GLB's vertex and index values
-(``shape_non_finite``, ``shape_corrupt``) and the category."""
+(``shape_non_finite``, ``shape_corrupt``), its Draco or meshopt data (``shape_decode_failed``) and the
+category."""
 
 from __future__ import annotations
 

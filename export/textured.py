@@ -4,7 +4,8 @@ Layout (glTF 2.0, one scene):
 
 * a root node named after the shape (``extras = {"category", "family"}``) whose children are the parts:
   node and mesh named after the part, ``extras = {"part_label": label}``, and the input's node world
-  matrix when ``Part.transform`` is set (the mesh is then written in that node's local coordinates);
+  matrix when ``Part.transform`` is set (the mesh is then written in that node's local coordinates), in
+  the input's own units (``Shape.frame`` undone);
 * one triangle primitive per part: POSITION, NORMAL, TANGENT, TEXCOORD_0 in metres (stored as
   ``t = 1 - v`` like :mod:`tmt.shapes.glb_io`), indices;
 * one material per distinct library material (chosen or alternative), named after it, with base colour,
@@ -193,7 +194,8 @@ def _node_matrix(transform: np.ndarray | None) -> np.ndarray | None:
     if transform is None:
         return None
     m = np.asarray(transform, dtype=np.float64)
-    if m.shape != (4, 4) or not np.isfinite(m).all() or np.array_equal(m, np.eye(4)):
+    # allclose, not equal: a matrix that went through Shape.frame and back may be off by an ulp
+    if m.shape != (4, 4) or not np.isfinite(m).all() or np.allclose(m, np.eye(4), rtol=0, atol=1e-12):
         return None
     if not np.allclose(m[3], (0.0, 0.0, 0.0, 1.0)):
         return None
@@ -208,8 +210,14 @@ def _node_matrix(transform: np.ndarray | None) -> np.ndarray | None:
     return m
 
 
-def _primitive_arrays(part: Part, matrix: np.ndarray | None) -> dict[str, np.ndarray]:
-    """float32/uint arrays of a part's primitive, in the node's local frame when ``matrix`` is set."""
+def _primitive_arrays(
+    part: Part, matrix: np.ndarray | None, frame: np.ndarray | None
+) -> dict[str, np.ndarray]:
+    """float32/uint arrays of a part's primitive, in the node's local frame when ``matrix`` is set.
+
+    ``matrix`` is the node's matrix in the input's units and ``frame`` the shape's (file to metres), so
+    the written vertices are the mesh taken back through both.
+    """
     mesh = part.mesh if has_uv(part.mesh) else box_project_uv(part.mesh)
     verts = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)
@@ -217,13 +225,14 @@ def _primitive_arrays(part: Part, matrix: np.ndarray | None) -> dict[str, np.nda
         raise ValueError(f"part {part.name!r} has no faces")
     normals = shading_normals(mesh)  # in world space, where crease angles are meant
     uv = np.asarray(mesh.visual.uv, dtype=np.float64)
-    if matrix is not None:
-        inv = np.linalg.inv(matrix)
+    to_mesh = None if matrix is None and frame is None else _compose(frame, matrix)  # written -> mesh
+    if to_mesh is not None:
+        inv = np.linalg.inv(to_mesh)
         verts = verts @ inv[:3, :3].T + inv[:3, 3]
-        normals = normals @ matrix[:3, :3]  # covectors: n_local = A^T n_world
+        normals = normals @ to_mesh[:3, :3]  # covectors: n_local = A^T n_world
         normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-        if np.linalg.det(matrix[:3, :3]) < 0:  # the reader flips a mirroring node's faces; undo it
-            faces = faces[:, ::-1]
+    if matrix is not None and np.linalg.det(matrix[:3, :3]) < 0:  # the reader flipped a mirroring node
+        faces = faces[:, ::-1]
     tangents = vertex_tangents(verts, faces, uv, normals)
     n32 = normals.astype(np.float32)
     n32 /= np.linalg.norm(n32, axis=1, keepdims=True)  # unit after the float32 cast
@@ -239,6 +248,12 @@ def _primitive_arrays(part: Part, matrix: np.ndarray | None) -> dict[str, np.nda
         "TEXCOORD_0": tex,
         "indices": faces.astype(itype).ravel(),
     }
+
+
+def _compose(frame: np.ndarray | None, matrix: np.ndarray | None) -> np.ndarray:
+    """``frame @ matrix``, either one possibly None (the identity)."""
+    out = np.eye(4) if frame is None else np.asarray(frame, dtype=np.float64)
+    return out if matrix is None else out @ matrix
 
 
 def _mappings(ranked: list[int], index: dict[int, int]) -> list[dict[str, Any]]:
@@ -288,7 +303,8 @@ def textured_glb(
     Parameters
     ----------
     shape : Shape
-        Parts in world coordinates; ``Part.transform`` (4, 4) float64, when set, is kept as the node matrix.
+        Parts in world coordinates; ``Part.transform`` (4, 4) float64, when set, is kept as the node matrix,
+        and ``Shape.frame``, when set, is undone (the output is in the input file's units).
     materials : one PartMaterials per part, in ``shape.parts`` order
     library : Library
         Source of specs and maps (``library.specs[i]``, ``library.maps(i)``).
@@ -312,9 +328,11 @@ def textured_glb(
     used_ids = list(dict.fromkeys(i for r in ranked for i in r))  # first-use order: deterministic
     index, used = _add_materials(b, library, used_ids)
     children = []
+    unframe = None if shape.frame is None else np.linalg.inv(shape.frame)  # the parts' metres -> the file's
     for part, ranks in zip(shape.parts, ranked):
-        matrix = _node_matrix(part.transform)
-        arrays = _primitive_arrays(part, matrix)
+        in_file = part.transform if unframe is None or part.transform is None else unframe @ part.transform
+        matrix = _node_matrix(in_file)
+        arrays = _primitive_arrays(part, matrix, shape.frame)
         attrs = {
             key: b.add_accessor(arrays[key], target=ARRAY_BUFFER, bounds=key == "POSITION")
             for key in ("POSITION", "NORMAL", "TANGENT", "TEXCOORD_0")

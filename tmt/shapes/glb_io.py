@@ -5,12 +5,15 @@ whose children are the parts, one node and one mesh per part, both named after t
 ``extras = {"part_label": <full PartNet path>}``. Attributes are POSITION, NORMAL and TEXCOORD_0 (metric
 UVs; stored as glTF ``t = 1 - v`` like trimesh does, so ``v`` points up in both).
 
-Reading accepts any GLB whose nodes carry meshes. Error codes (``InputError.code``):
+Reading accepts any GLB whose nodes carry meshes, with Draco or meshopt compressed and quantised geometry
+(``tmt.shapes.gltf_decode``) and in metres, centimetres or millimetres (``tmt.shapes.units``: parts are read
+in metres, ``Shape.frame`` records the scale). Error codes (``InputError.code``):
 
 ``shape_unreadable``     the path is missing or not a readable file
 ``shape_empty``          zero bytes, or meshes without a single triangle
 ``shape_corrupt``        bad magic/version/length, broken chunks, bad JSON, out-of-range indices/offsets
-``shape_unsupported``    geometry compression extensions (Draco, meshopt) that we do not decode
+``shape_unsupported``    an extension in ``extensionsRequired`` that the reader cannot honour (named)
+``shape_decode_failed``  Draco or meshopt data that does not decode (the primitive or view is named)
 ``shape_external_uri``   a buffer or image points outside the file (never fetched)
 ``shape_too_many_faces`` more triangles than ``max_faces`` (counted from accessors before decoding)
 ``shape_non_finite``     NaN or infinite positions or node transforms
@@ -20,8 +23,8 @@ Reading accepts any GLB whose nodes carry meshes. Error codes (``InputError.code
 ``shape_unknown_category`` no category given, and none found in labels, root extras or node names
 
 ``check_glb`` runs every check that the header and the JSON answer (all of the above but NaN positions,
-out-of-range index values and the category) without decoding geometry, so the API can refuse a bad file
-at submission; ``read_glb`` runs the same checks first.
+out-of-range index values, data that does not decode and the category) without decoding geometry, so the
+API can refuse a bad file at submission; ``read_glb`` runs the same checks first.
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ from export.glb import (
 )
 from tmt.errors import InputError
 from tmt.labels import CATEGORIES, infer_category, vocabulary
+from tmt.shapes import gltf_decode, units
 from tmt.shapes.model import Part, Shape
 from tmt.shapes.primitives import shading_normals
 from tmt.shapes.uv import box_project_uv, has_uv
@@ -60,7 +64,6 @@ DEFAULT_MATERIAL = {
         "roughnessFactor": 0.8,
     },
 }
-_UNSUPPORTED_EXTENSIONS = ("KHR_draco_mesh_compression", "EXT_meshopt_compression")
 # Far above what a furniture model needs (PartNet shapes have tens of parts, CAD exports thousands of
 # nodes, DCC hierarchies a few tens of levels), low enough that walking the graph stays cheap.
 MAX_NODES = 10_000
@@ -125,6 +128,9 @@ class _Doc:
         self.src = src
         self.doc = doc
         self.buffers = [self._buffer(i, b, bin_chunk) for i, b in enumerate(self.list("buffers"))]
+        self.decoded_views: dict[int, bytes] = {}  # meshopt views, decoded once
+        self.decoded: dict[int, np.ndarray] = {}  # accessors of the Draco primitives decoded so far
+        self.frame: np.ndarray | None = None  # see units.metric_frame
 
     def fail(self, code: str, message: str) -> InputError:
         return InputError(self.src, code, message)
@@ -150,14 +156,20 @@ class _Doc:
             data = _data_uri(self, uri, f"buffers[{i}]")
         elif i == 0 and bin_chunk is not None:
             data = bin_chunk
+        elif gltf_decode.is_fallback_buffer(buf):
+            return b""  # only meshopt views refer to it, and they read their compressed data elsewhere
         else:
             raise self.fail("shape_corrupt", f"buffers[{i}] has no data (no BIN chunk)")
         if length > len(data) or length < 0:
             raise self.fail("shape_corrupt", f"buffers[{i}] declares {length} bytes but holds {len(data)}")
         return data[:length]
 
-    def _view(self, index: Any) -> tuple[bytes, int, int, int | None]:
+    def view(self, index: Any, decode: bool = True) -> tuple[bytes, int, int, int | None]:
+        """``(buffer, offset, length, stride)`` of a buffer view (with ``decode`` False, maybe no buffer)."""
         view = self.item("bufferViews", index)
+        meshopt = gltf_decode.extension(view, gltf_decode.MESHOPT)
+        if meshopt is not None:
+            return gltf_decode.meshopt_view(self, index, view, meshopt, decode)
         buf_i = view["buffer"]
         if not isinstance(buf_i, int) or not 0 <= buf_i < len(self.buffers):
             raise self.fail("shape_corrupt", f"bufferViews[{index}] refers to a missing buffer")
@@ -179,7 +191,7 @@ class _Doc:
         decode: bool = True,
     ) -> np.ndarray | None:
         """The (count, width) array an accessor reads; with ``decode`` False only its bounds are checked."""
-        buf, voff, vlen, stride = self._view(view_i)
+        buf, voff, vlen, stride = self.view(view_i, decode)
         elem = dtype.itemsize * width
         stride = stride or elem
         if offset < 0 or stride < elem or (count and offset + stride * (count - 1) + elem > vlen):
@@ -204,12 +216,12 @@ class _Doc:
         copied; returns an empty array).
         """
         acc = self.item("accessors", index)
-        ctype, atype, count = acc["componentType"], acc["type"], int(acc["count"])
-        if ctype not in COMPONENT_DTYPES or atype not in TYPE_SIZES or count < 0:
-            raise self.fail("shape_corrupt", f"accessors[{index}] has an invalid type")
-        dtype, width = COMPONENT_DTYPES[ctype], TYPE_SIZES[atype]
+        dtype, width = self.accessor_layout(index)
+        count = int(acc["count"])
         arr = None
-        if "bufferView" in acc:
+        if index in self.decoded:
+            arr = self.decoded[index] if decode else None
+        elif "bufferView" in acc:
             arr = self._raw(
                 acc["bufferView"],
                 int(acc.get("byteOffset", 0)),
@@ -243,6 +255,14 @@ class _Doc:
             info = np.iinfo(dtype)
             return np.maximum(arr / float(info.max), -1.0)
         return arr
+
+    def accessor_layout(self, index: Any) -> tuple[np.dtype, int]:
+        """(component dtype, components per element) of accessor ``index``."""
+        acc = self.item("accessors", index)
+        ctype, atype, count = acc["componentType"], acc["type"], int(acc["count"])
+        if ctype not in COMPONENT_DTYPES or atype not in TYPE_SIZES or count < 0:
+            raise self.fail("shape_corrupt", f"accessors[{index}] has an invalid type")
+        return COMPONENT_DTYPES[ctype], TYPE_SIZES[atype]
 
     def accessor_count(self, index: Any) -> int:
         return int(self.item("accessors", index)["count"])
@@ -369,6 +389,7 @@ def _triangle_count(d: _Doc, prim: dict[str, Any]) -> int:
 
 def _primitive(d: _Doc, prim: dict[str, Any], where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """(vertices (n,3), faces (m,3), uv (n,2) or None) of one triangle primitive."""
+    d.decoded.update(gltf_decode.draco_accessors(d, prim, where))
     pos = d.accessor(prim["attributes"]["POSITION"]).astype(np.float64)
     if pos.shape[1] != 3:
         raise d.fail("shape_corrupt", f"{where}: POSITION is not VEC3")
@@ -474,6 +495,8 @@ def read_glb(path: str | Path, *, category: str | None = None, max_faces: int = 
     that is one unlabelled mesh is split into connected components named ``component_<k>``. Parts keep
     the file's UVs (TEXCOORD_0) or get box-projected metric UVs. ``Part.transform`` is the part's node
     world matrix (4, 4) float64 (split components share their node's), so a writer can keep the layout.
+    A file in centimetres or millimetres is read in metres, with ``Shape.frame`` the scale that was applied
+    (also in ``Part.transform``).
 
     Raises
     ------
@@ -528,9 +551,9 @@ def _inspect(src: str, data: bytes, max_faces: int) -> tuple[_Doc, list[tuple[in
     """The structural checks (see ``check_glb``); returns the document and its mesh nodes."""
     doc, bin_chunk = _parse_container(src, data)
     d = _Doc(src, doc, bin_chunk)
-    for ext in d.list("extensionsRequired"):
-        if ext in _UNSUPPORTED_EXTENSIONS:
-            raise d.fail("shape_unsupported", f"compressed geometry ({ext}) is not supported")
+    unsupported = gltf_decode.unsupported(d.list("extensionsRequired"))
+    if unsupported:
+        raise d.fail("shape_unsupported", f"the file requires {', '.join(unsupported)}, which we do not read")
     for i, img in enumerate(d.list("images")):
         if isinstance(img, dict) and "uri" in img:
             _data_uri(d, img["uri"], f"images[{i}]")
@@ -538,22 +561,27 @@ def _inspect(src: str, data: bytes, max_faces: int) -> tuple[_Doc, list[tuple[in
     if not mesh_nodes:
         raise d.fail("shape_no_parts", "no node of the scene holds a mesh")
     prims = [
-        prim
+        (f"meshes[{m}].primitives[{k}]", prim)
         for i, _ in mesh_nodes
-        for prim in d.item("meshes", d.item("nodes", i)["mesh"]).get("primitives", [])
+        for m in [d.item("nodes", i)["mesh"]]
+        for k, prim in enumerate(d.item("meshes", m).get("primitives", []))
         if isinstance(prim, dict)
     ]
-    total = sum(_triangle_count(d, prim) for prim in prims)
+    total = sum(_triangle_count(d, prim) for _, prim in prims)
     if total > max_faces:
         raise d.fail("shape_too_many_faces", f"{total} triangles is more than the limit of {max_faces}")
     if total == 0:
         raise d.fail("shape_empty", "the meshes hold no triangles")
-    for prim in prims:  # after the count: a claimed million faces is refused as that, not as corrupt
+    for where, prim in prims:  # after the count: a claimed million faces is refused as that, not as corrupt
         if prim.get("mode", 4) in (4, 5, 6):
+            gltf_decode.check_draco(d, prim, where)
             attrs = prim["attributes"]
             for index in (attrs["POSITION"], prim.get("indices"), attrs.get("TEXCOORD_0")):
                 if index is not None:
                     d.accessor(index, decode=False)
+    d.frame = units.metric_frame(d, mesh_nodes)
+    if d.frame is not None:  # parts are read in metres; the frame lets a writer keep the file's units
+        mesh_nodes = [(i, d.frame @ world) for i, world in mesh_nodes]
     return d, mesh_nodes
 
 
@@ -598,4 +626,5 @@ def _read(src: str, p: Path, data: bytes, category: str | None, max_faces: int) 
         family=str(_extras(root).get("family", "unknown")),
         name=str(root.get("name") or p.stem),
         parts=parts,
+        frame=d.frame,
     )

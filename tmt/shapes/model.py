@@ -15,8 +15,9 @@ class Part:
     ``name`` is unique within the shape (``leg_2``); ``label`` is a full PartNet path from
     ``tmt.labels.vocabulary(category)`` (a leaf for generated shapes); ``mesh`` is in metres with outward
     normals, and ``mesh.visual.uv`` holds metric UVs (n, 2). ``transform`` is the (4, 4) float64 world
-    matrix of the node the part was read from (None for generated shapes); the mesh is already in world
-    coordinates, the matrix only lets a writer keep the input's node layout.
+    matrix of the node the part was read from, into the mesh's coordinates (``Shape.frame`` @ the file's
+    node world matrix; None for generated shapes); the mesh is already in world coordinates, the matrix
+    only lets a writer keep the input's node layout.
     """
 
     name: str
@@ -27,12 +28,18 @@ class Part:
 
 @dataclass
 class Shape:
-    """A part-segmented object of one category (``chair``, ``table`` or ``bed``)."""
+    """A part-segmented object of one category (``chair``, ``table`` or ``bed``).
+
+    ``frame`` is the (4, 4) float64 matrix that took the input file's coordinates to the parts' metres (a
+    uniform scale, for a file in centimetres or millimetres; None when the file was in metres or the shape
+    was generated): a writer applies its inverse to give back the file's own units.
+    """
 
     category: str
     family: str
     name: str
     parts: list[Part] = field(default_factory=list)
+    frame: np.ndarray | None = field(default=None, compare=False)
 
     def face_count(self) -> int:
         return int(sum(len(p.mesh.faces) for p in self.parts))
