@@ -266,6 +266,26 @@ def _set(path: str, value):
     return fn
 
 
+def _draco_over_positions(doc: dict) -> None:
+    ext = {"bufferView": 0, "attributes": {"POSITION": 0}}
+    doc["meshes"][0]["primitives"][0]["extensions"] = {"KHR_draco_mesh_compression": ext}
+    doc["extensionsUsed"] = doc["extensionsRequired"] = ["KHR_draco_mesh_compression"]
+
+
+def _meshopt_over_positions(doc: dict) -> None:
+    view, count = doc["bufferViews"][0], doc["accessors"][0]["count"]
+    view["extensions"] = {
+        "EXT_meshopt_compression": {
+            "buffer": 0,
+            "byteLength": view["byteLength"],
+            "byteStride": 12,
+            "count": count,
+            "mode": "ATTRIBUTES",
+        }
+    }
+    doc["extensionsUsed"] = doc["extensionsRequired"] = ["EXT_meshopt_compression"]
+
+
 def external_uri_glb(uri: str | None, image_uri: str | None = None) -> bytes:
     """A GLB whose buffer (``uri``; None keeps the BIN chunk) or an image lives elsewhere: must be refused,
     never fetched."""
@@ -468,12 +488,26 @@ def shape_cases() -> dict[str, tuple[bytes, str, int, str, str]]:
             "shape_empty",
             "shape_empty",
         ),
-        "draco.glb": (
-            _edit(_set("extensionsRequired", ["KHR_draco_mesh_compression"])),
+        "requires_unknown_extension.glb": (
+            _edit(_set("extensionsRequired", ["EXT_mesh_gpu_instancing"])),
             S,
             422,
             "shape_unsupported",
             "shape_unsupported",
+        ),
+        "draco_bad_data.glb": (  # the "Draco stream" is the plain positions: only decoding can tell
+            _edit(_draco_over_positions),
+            J,
+            202,
+            "shape_decode_failed",
+            "shape_decode_failed",
+        ),
+        "meshopt_bad_data.glb": (  # the "compressed" view is the plain positions
+            _edit(_meshopt_over_positions),
+            J,
+            202,
+            "shape_decode_failed",
+            "shape_decode_failed",
         ),
         "unknown_category.glb": (
             _edit(
