@@ -113,8 +113,9 @@ def test_compressed_variants_read_like_the_original(variants, model, variant):
     shape = read_glb(path, category="chair")
     assert shape.frame is None and len(shape.parts) == len(original.parts) >= 3
     _assert_same_geometry(original, shape, TOLERANCE)
-    for part in shape.parts:  # the file's UVs are kept
-        assert part.mesh.visual.uv.shape == (len(part.mesh.vertices), 2)
+    for pa, pb in zip(original.parts, shape.parts):  # the file's UVs are kept (quantised ones dequantised)
+        a, b = (np.hstack([p.mesh.vertices, p.mesh.visual.uv]) for p in (pa, pb))
+        assert max(cKDTree(a).query(b)[0].max(), cKDTree(b).query(a)[0].max()) < 2e-3, pa.name
 
 
 def test_meshopt_fallback_buffer_may_hold_no_data(variants):
@@ -172,6 +173,13 @@ def test_bad_meshopt_data_is_decode_failed(variants, tmp_path):
     with pytest.raises(InputError, match="outside its buffer") as err:  # refused at upload already
         check_glb(_edited(src, tmp_path, past_end, "past_end.glb").read_bytes())
     assert err.value.code == "shape_corrupt"
+
+    def bomb(doc, binary):  # a few compressed bytes that claim a gigabyte
+        doc["bufferViews"][index]["extensions"]["EXT_meshopt_compression"]["count"] = 1 << 29
+
+    with pytest.raises(InputError, match="MiB") as err:
+        check_glb(_edited(src, tmp_path, bomb, "bomb.glb").read_bytes())
+    assert err.value.code == "shape_decode_failed"
 
 
 def test_required_extensions(tmp_path):

@@ -30,9 +30,9 @@ DECODED = {DRACO, MESHOPT, "KHR_mesh_quantization"}
 APPEARANCE_PREFIXES = ("KHR_materials_", "KHR_texture_", "EXT_texture_", "KHR_lights_")
 MESHOPT_MODES = ("ATTRIBUTES", "TRIANGLES", "INDICES")
 MESHOPT_FILTERS = ("NONE", "OCTAHEDRAL", "QUATERNION", "EXPONENTIAL")
-# A compressed view of zeros decodes to far more than it stores: cap what one view may claim (256 MiB is
-# ~10x the vertex data of a 500k-face shape).
-MAX_VIEW_BYTES = 1 << 28
+# A compressed view of zeros decodes to far more than it stores: cap what a file's views may decode to
+# (256 MiB is ~10x the vertex data of a 500k-face shape), so a small upload cannot claim gigabytes.
+MAX_DECODED_BYTES = 1 << 28
 
 
 def unsupported(required: Iterable[Any]) -> list[str]:
@@ -86,8 +86,8 @@ def meshopt_view(
     if src_i >= len(d.buffers) or offset + length > len(d.buffers[src_i]):
         raise d.fail("shape_corrupt", f"{where}: the compressed data lies outside its buffer")
     size = count * stride
-    if size > MAX_VIEW_BYTES:
-        raise d.fail("shape_decode_failed", f"{where}: {size} decoded bytes is more than the limit")
+    if size + sum(len(v) for i, v in d.decoded_views.items() if i != index) > MAX_DECODED_BYTES:
+        raise d.fail("shape_decode_failed", f"{where}: decodes to more than {MAX_DECODED_BYTES >> 20} MiB")
     view_stride = view.get("byteStride", stride if mode == "ATTRIBUTES" else None)
     if not decode:
         return b"", 0, size, view_stride
