@@ -69,7 +69,7 @@ def _count(d: _Doc, obj: dict[str, Any], key: str, where: str, default: int | No
 def meshopt_view(
     d: _Doc, index: int, view: dict[str, Any], ext: Any, decode: bool
 ) -> tuple[bytes, int, int, int | None]:
-    """``(data, offset, length, stride)`` of a meshopt-compressed buffer view, like ``_Doc._view``.
+    """``(data, offset, length, stride)`` of a meshopt-compressed buffer view, like ``_Doc.view``.
 
     The compressed range is checked against its buffer; with ``decode`` False nothing is decoded (the data
     is then empty, the length the decoded one). Decoded views are kept in ``d.decoded_views``.
