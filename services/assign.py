@@ -2,7 +2,9 @@
 
 A part whose label appears in the translated segmentation P̂_s takes the prediction made on
 the exemplar pair (P_c, P̂_s), averaged over its sub-regions weighted by area; a part the
-exemplar lacks takes the prediction made on the projection pair (Ô_c, O_s). A part hidden
+exemplar lacks takes the prediction made on the photo region it covers at the estimated pose (its
+projection warped onto the photo's silhouette, ``services.photo_alignment``), else the one made on
+the projection pair (Ô_c, O_s). A part hidden
 in the projection as well inherits from a visible part with the same label, else the same
 material group (legs with legs, frame with frame), else the whole object's mean, so every
 part gets a material.
@@ -18,6 +20,7 @@ from tmt.data.assign import material_group
 
 EXEMPLAR_PAIR = "exemplar_pair"
 PROJECTION_PAIR = "projection_pair"
+PHOTO_PROJECTION = "photo_projection"
 
 
 @dataclass
@@ -53,6 +56,7 @@ def assign_parts(
     projection_regions: dict[int, list[RegionPrediction]],
     *,
     top_k: int = 3,
+    photo_regions: dict[int, list[RegionPrediction]] | None = None,
 ) -> list[PartAssignment]:
     """Choose a material for every part.
 
@@ -61,11 +65,15 @@ def assign_parts(
     parts : (name, label path) per part, in the shape's order.
     exemplar_regions : label path -> predictions on the exemplar pair's sub-regions of that label.
     projection_regions : part index -> predictions on the projection pair for that part's mask.
+    photo_regions : part index -> predictions on the photo region the part covers at the estimated pose.
     """
+    photo_regions = photo_regions or {}
     chosen: list[tuple[np.ndarray, str] | None] = []
     for index, (_, label) in enumerate(parts):
         if exemplar_regions.get(label):
             chosen.append((_weighted(exemplar_regions[label]), EXEMPLAR_PAIR))
+        elif photo_regions.get(index):
+            chosen.append((_weighted(photo_regions[index]), PHOTO_PROJECTION))
         elif projection_regions.get(index):
             chosen.append((_weighted(projection_regions[index]), PROJECTION_PAIR))
         else:

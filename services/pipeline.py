@@ -10,6 +10,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,7 @@ from services.colour_check import part_colour_errors, render_from_photo_view
 from services.models import OnnxModel, load_model
 from services.oversegment import material_regions, superpixels
 from services.photo import PreparedPhoto, load_photo, prepare_photo, separate_object
+from services.photo_alignment import align_parts
 from services.pose import PoseEstimate, estimate_pose
 from services.predict import predict_regions
 from services.previews import render_previews
@@ -30,6 +32,8 @@ from tmt.labels import CATEGORIES, vocabulary
 from tmt.render.camera import Camera
 from tmt.render.renderer import RenderPart, ShapeRenderer
 from tmt.shapes import Shape, read_glb
+from tmt.shapes.labelling.labeller import INPUT_NAME as LABELLER_INPUT
+from tmt.shapes.labelling.labeller import PartLabeller
 
 Progress = Callable[[str, float], None]
 
@@ -46,13 +50,24 @@ STAGES = (
     ("previews", 1.0),
 )
 FRAME = 256  # working resolution of the framed photo and projection
+MIN_REGION_PX = 12  # smaller regions (at the translation's size) give no prediction
 # The material predictor for each pair. Both pairs use the Setting 3 head on the pretrained backbone
 # (issue 13); the heads fine-tuned on translated pairs with L_c are not retrained for it yet.
 EXEMPLAR_PREDICTOR = "material"
 PROJECTION_PREDICTOR = "material"
 MATERIAL_BACKBONE = "material_backbone"
+PART_LABELLER = "part_labeller"  # labels and category of parts a file does not name (tmt.shapes.labelling)
 MODEL_NAMES = tuple(
-    dict.fromkeys(("pose", MATERIAL_BACKBONE, EXEMPLAR_PREDICTOR, PROJECTION_PREDICTOR, *(f"translation_{c}" for c in CATEGORIES)))
+    dict.fromkeys(
+        (
+            "pose",
+            MATERIAL_BACKBONE,
+            EXEMPLAR_PREDICTOR,
+            PROJECTION_PREDICTOR,
+            PART_LABELLER,
+            *(f"translation_{c}" for c in CATEGORIES),
+        )
+    )
 )
 
 
@@ -222,14 +237,20 @@ class TransferPipeline:
         if options.category is not None and options.category not in CATEGORIES:
             raise InputError("category", "category_unknown", f"unknown category {options.category!r}; expected one of {', '.join(CATEGORIES)}")
         photo_obj = load_photo(photo, name=photo_name, max_pixels=options.max_pixels)
-        shape_obj = self._read_shape(shape, shape_name, options)
+        early: dict = {}  # the photo's stages, when the shape's category had to be asked of the photo
+
+        def photo_category() -> dict[str, float] | None:
+            early["prepared"] = prepare_photo(photo_obj, separate_object(photo_obj), FRAME)
+            early["pose"] = estimate_pose(self.pose, early["prepared"].rgb, early["prepared"].mask)
+            return early["pose"].category_probs
+
+        shape_obj = self._read_shape(shape, shape_name, options, photo_category)
         done("load")
 
-        mask = separate_object(photo_obj)
-        prepared = prepare_photo(photo_obj, mask, FRAME)
+        prepared = early.get("prepared") or prepare_photo(photo_obj, separate_object(photo_obj), FRAME)
         done("segment")
 
-        pose = estimate_pose(self.pose, prepared.rgb, prepared.mask)
+        pose = early.get("pose") or estimate_pose(self.pose, prepared.rgb, prepared.mask)
         camera = pose.camera_for(shape_obj.bounds())
         done("pose")
 
@@ -245,7 +266,19 @@ class TransferPipeline:
         done("predict")
         return Inference(shape_obj, prepared, pose, camera, projection, translation, segments, assignments)
 
-    def _read_shape(self, shape, shape_name, options: TransferOptions) -> Shape:
+    @property
+    def labeller(self) -> PartLabeller:
+        model = self.model(PART_LABELLER)
+        return PartLabeller(model.sidecar["classes"], lambda rows: model.run(**{LABELLER_INPUT: rows}))
+
+    def _read_shape(self, shape, shape_name, options: TransferOptions, category_prior=None) -> Shape:
+        read = partial(
+            read_glb,
+            category=options.category,
+            max_faces=options.max_faces,
+            labeller=self.labeller,
+            category_prior=category_prior,
+        )
         if isinstance(shape, bytes):
             import tempfile
 
@@ -253,10 +286,12 @@ class TransferPipeline:
                 tmp.write(shape)
                 tmp.flush()
                 try:
-                    return read_glb(tmp.name, category=options.category, max_faces=options.max_faces)
+                    return read(tmp.name)
                 except InputError as err:
+                    if err.source != tmp.name:  # the photo's, met while asking it for the category
+                        raise
                     raise InputError(shape_name or "shape", err.code, err.message) from None
-        return read_glb(shape, category=options.category, max_faces=options.max_faces)
+        return read(shape)
 
     def render_from_photo_view(self, inference: Inference, materials: list[int]) -> np.ndarray:
         """The dressed shape from the photo's camera, framed like the projection (FRAME px, over white)."""
@@ -264,24 +299,31 @@ class TransferPipeline:
         return render_from_photo_view(self.renderer(FRAME), parts, inference.camera, inference.projection.box, FRAME)
 
     def _predict(self, shape: Shape, prepared, projection, translation, top_k: int):
-        """Predictions on both pairs, then the assignment rule."""
+        """Predictions on both pairs and on the photo regions of the parts P̂_s lacks, then the assignment rule."""
         regions = pair_regions(shape, prepared, projection, translation)
         backbone = self.model(MATERIAL_BACKBONE)
-        exemplar_probs = predict_regions(
-            self.model(EXEMPLAR_PREDICTOR), prepared.rgb, regions.photo_mask, regions.exemplar_masks,
-            backbone=backbone, category=shape.category, labels=regions.exemplar_labels,
+        photo_labels = [shape.parts[i].label for i in regions.photo_parts]
+        on_photo = predict_regions(  # one backbone run for both kinds of photo region
+            self.model(EXEMPLAR_PREDICTOR), prepared.rgb, regions.photo_mask,
+            regions.exemplar_masks + regions.photo_masks,
+            backbone=backbone, category=shape.category, labels=regions.exemplar_labels + photo_labels,
         )
+        n_exemplar = len(regions.exemplar)
         projection_probs = predict_regions(
             self.model(PROJECTION_PREDICTOR), translation.color, regions.projection_object, regions.projection_masks,
             backbone=backbone, category=shape.category, labels=regions.projection_labels,
         )
-        return assign_from(shape, regions, exemplar_probs, projection_probs, top_k), regions.segments
+        assignments = assign_from(
+            shape, regions, on_photo[:n_exemplar], projection_probs, top_k, photo_probs=on_photo[n_exemplar:]
+        )
+        return assignments, regions.segments
 
     def _report(self, shape: Shape, pose, camera, assignments, colour_errors, timings) -> dict:
         specs = self.library.specs
         in_view = [e for e in colour_errors if e is not None]
         return {
             "category": shape.category,
+            "category_source": shape.category_source,
             # CIEDE2000 between the result from the photo's view and the photo, over the parts in view
             "colour_error_mean": round(float(np.mean(in_view)), 2) if in_view else None,
             "camera": {
@@ -296,6 +338,8 @@ class TransferPipeline:
                 {
                     "name": a.name,
                     "label": a.label,
+                    "label_source": part.label_source,
+                    "label_confidence": round(part.label_confidence, 4),
                     "material_id": a.material_id,
                     "material_name": specs[a.material_id].name,
                     "category": specs[a.material_id].category,
@@ -308,7 +352,7 @@ class TransferPipeline:
                         for m, score in a.alternatives
                     ],
                 }
-                for a, error in zip(assignments, colour_errors)
+                for a, part, error in zip(assignments, shape.parts, colour_errors)
             ],
             "timings_ms": timings,
             "models": self.model_hashes,
@@ -328,6 +372,8 @@ class PairRegions:
 
     exemplar_labels: list[str]  # the label path of each exemplar region (from P̂_s)
     projection_labels: list[str]  # the label path of each visible part
+    photo_parts: list[int] = field(default_factory=list)  # parts P̂_s lacks that cover the photo at the pose
+    photo_masks: list[np.ndarray] = field(default_factory=list)  # their photo regions (the aligned projection)
 
     @property
     def exemplar_masks(self) -> list[np.ndarray]:
@@ -341,8 +387,20 @@ def pair_regions(shape: Shape, prepared, projection, translation) -> PairRegions
     segments = superpixels(photo_rgb, photo_mask)
     regions = material_regions(segments, translation.segmentation)
     proj_parts = resize_mask(projection.parts + 1, size, keep_values=True) - 1  # (S, S) part index
-    visible = [i for i in range(len(shape.parts)) if (proj_parts == i).sum() >= 12]
+    visible = [i for i in range(len(shape.parts)) if (proj_parts == i).sum() >= MIN_REGION_PX]
     vocab = vocabulary(shape.category)
+    exemplar_labels = [vocab.path_of(r.label_id) for r in regions]
+    # Parts whose label P̂_s lacks (a labeller's guess, a label the network never learnt) still read the
+    # photo where they lie: the projection warped onto the photo's silhouette.
+    missing = [i for i in visible if shape.parts[i].label not in set(exemplar_labels)]
+    photo_parts, photo_masks = [], []
+    if missing and photo_mask.any():
+        aligned = align_parts(proj_parts, photo_mask)
+        for i in missing:
+            mask = aligned == i
+            if mask.sum() >= MIN_REGION_PX:
+                photo_parts.append(i)
+                photo_masks.append(mask)
     return PairRegions(
         segments,
         photo_mask,
@@ -350,13 +408,17 @@ def pair_regions(shape: Shape, prepared, projection, translation) -> PairRegions
         visible,
         [proj_parts == i for i in visible],
         proj_parts >= 0,
-        [vocab.path_of(r.label_id) for r in regions],
+        exemplar_labels,
         [shape.parts[i].label for i in visible],
+        photo_parts,
+        photo_masks,
     )
 
 
-def assign_from(shape: Shape, regions: PairRegions, exemplar_probs, projection_probs, top_k: int) -> list[PartAssignment]:
-    """The assignment rule on both pairs' per-region probabilities (any predictor's: the evaluation's floors too)."""
+def assign_from(
+    shape: Shape, regions: PairRegions, exemplar_probs, projection_probs, top_k: int, photo_probs=None
+) -> list[PartAssignment]:
+    """The assignment rule on the per-region probabilities (any predictor's: the evaluation's floors too)."""
     vocab = vocabulary(shape.category)
     exemplar_regions: dict[str, list[RegionPrediction]] = {}
     for region, probs in zip(regions.exemplar, exemplar_probs):
@@ -365,8 +427,14 @@ def assign_from(shape: Shape, regions: PairRegions, exemplar_probs, projection_p
         i: [RegionPrediction(probs, int(m.sum()))]
         for i, m, probs in zip(regions.visible, regions.projection_masks, projection_probs)
     }
+    photo_regions = {
+        i: [RegionPrediction(probs, int(m.sum()))]
+        for i, m, probs in zip(regions.photo_parts, regions.photo_masks, [] if photo_probs is None else photo_probs)
+    }
     parts = [(p.name, p.label) for p in shape.parts]
-    return assign_parts(shape.category, parts, exemplar_regions, projection_regions, top_k=top_k)
+    return assign_parts(
+        shape.category, parts, exemplar_regions, projection_regions, top_k=top_k, photo_regions=photo_regions
+    )
 
 
 def resize_rgb(rgb: np.ndarray, size: int) -> np.ndarray:

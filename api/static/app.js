@@ -216,7 +216,17 @@ function partRow(p) {
   group.setAttribute("aria-label", `material of ${p.name}`);
   group.append(...part.buttons);
   const colour = p.colour_error == null ? "not in view" : p.colour_error.toFixed(1);
-  for (const cell of [p.name, p.label, group, p.confidence.toFixed(3), colour]) {
+  // How the label was found: the file's extras or names, or the part labeller's guess from the geometry.
+  const found = p.label_source === "geometry" ? `from geometry, ${(100 * p.label_confidence).toFixed(0)} % sure`
+    : p.label_source === "none" ? "not found" : `from the file's ${p.label_source}`;
+  const label = document.createElement("span");
+  label.append(p.label.split("/").slice(-1)[0]);
+  const how = document.createElement("small");
+  how.className = "label-source";
+  how.append(` (${found})`);
+  label.title = p.label;
+  label.append(how);
+  for (const cell of [p.name, label, group, p.confidence.toFixed(3), colour]) {
     const td = document.createElement("td");
     td.append(cell);
     tr.append(td);

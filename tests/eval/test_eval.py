@@ -9,10 +9,10 @@ import json
 import numpy as np
 import pytest
 
+from services.photo_alignment import align_parts
 from tests.eval.test_real import fake_real
 from tests.integration.stack import REPO
 from tmt.cli import main
-from tmt.eval.baselines import align_parts
 from tmt.eval.benchmark import GROUPS, BenchmarkConfig, build_benchmark
 from tmt.eval.metrics import frechet_distance, lab_distance, part_scores, summarise
 

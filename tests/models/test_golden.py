@@ -93,3 +93,14 @@ def test_sidecar_says_what_inference_needs(name):
     assert sidecar["metrics"], "held-out metrics belong in the sidecar"
     model = load_model(name, MODELS_DIR, threads=1)
     assert all(isinstance(i.shape[0], str) for i in model.session.get_inputs())  # a dynamic batch axis
+
+
+def test_part_labeller_golden():
+    """The part labeller's logits for one held-out generated shape, as torch gave them at export."""
+    model, sidecar, x, expected = _golden("part_labeller")
+    out = model.run(parts=x)
+    for output, value in expected.items():
+        np.testing.assert_allclose(out[output], value, atol=1e-4, rtol=1e-4)
+    assert int(out["category"][0].argmax()) == sidecar["golden"]["expected_category"]
+    assert set(sidecar["classes"]) == {"chair", "table", "bed"}
+    assert x.shape[1] == sidecar["input_size"]

@@ -30,7 +30,8 @@ SAMPLES = REPO / "samples"
 # 5-way chance is 0.2 and always guessing the commonest category gives 0.46.
 SHARED_CATEGORY_FLOOR = 0.55
 REPORT_PART_KEYS = {
-    "name", "label", "material_id", "material_name", "category", "confidence", "source", "alternatives", "colour_error"
+    "name", "label", "label_source", "label_confidence", "material_id", "material_name", "category", "confidence",
+    "source", "alternatives", "colour_error",
 }
 
 
@@ -81,11 +82,12 @@ def test_sample_transfer_is_valid_and_complete(pipeline, tmp_path, library):
         assert "baseColorTexture" in pbr and "metallicRoughnessTexture" in pbr and "normalTexture" in material
 
     r = result.report
-    assert r["category"] == "chair"
+    assert r["category"] == "chair" and r["category_source"] == "file"
     assert {"azimuth_deg", "elevation_deg", "distance", "fov_deg"} <= r["camera"].keys()
     for part in r["parts"]:
         assert REPORT_PART_KEYS <= part.keys()
-        assert part["source"] in ("exemplar_pair", "projection_pair")
+        assert part["source"] in ("exemplar_pair", "photo_projection", "projection_pair")
+        assert part["label_source"] == "extras" and part["label_confidence"] == 1.0  # the generator labels its parts
         assert library.specs[part["material_id"]].name == part["material_name"]
         assert 0.0 <= part["confidence"] <= 1.0
         assert part["alternatives"] and all(a["material_id"] != part["material_id"] for a in part["alternatives"])
@@ -96,7 +98,8 @@ def test_sample_transfer_is_valid_and_complete(pipeline, tmp_path, library):
     assert set(r["timings_ms"]) >= {"load", "segment", "pose", "projection", "translation", "predict", "export"}
     models_dir = pipeline.pose.path.parent
     assert set(r["models"]) == {
-        "pose", "material_backbone", "material", "translation_chair", "translation_table", "translation_bed"
+        "pose", "material_backbone", "material", "part_labeller", "translation_chair", "translation_table",
+        "translation_bed",
     }
     for name, digest in r["models"].items():
         assert hashlib.sha256((models_dir / f"{name}.onnx").read_bytes()).hexdigest() == digest

@@ -17,49 +17,21 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy import ndimage
 
 from services.assign import RegionPrediction, assign_parts
 from services.models import OnnxModel
-from services.pipeline import EXEMPLAR_PREDICTOR, Inference, TransferPipeline, resize_mask, resize_rgb
+from services.photo_alignment import align_parts
+from services.pipeline import (
+    EXEMPLAR_PREDICTOR,
+    MIN_REGION_PX,
+    Inference,
+    TransferPipeline,
+    resize_mask,
+    resize_rgb,
+)
 from services.predict import predict_regions
 from services.preprocess import normalise
 from tmt.labels import vocabulary
-
-MIN_REGION_PX = 12  # as the pipeline: smaller regions give no prediction
-
-
-def _distance_image(mask: np.ndarray) -> np.ndarray:
-    """A smooth image of a mask for optical flow: the signed distance to its edge, scaled to uint8."""
-    inside = ndimage.distance_transform_edt(mask)
-    outside = ndimage.distance_transform_edt(~mask)
-    signed = np.clip(inside - outside, -32, 32)
-    return ((signed + 32) * (255 / 64)).astype(np.uint8)
-
-
-def align_parts(projection_parts: np.ndarray, photo_mask: np.ndarray) -> np.ndarray:
-    """Warp the projection's part-index map (-1 = background) onto the photo's silhouette.
-
-    Flow from the photo's distance image to the projection's says, for each photo pixel, where its
-    match lies in the projection; photo pixels that land on background take the nearest part.
-    """
-    a = _distance_image(photo_mask)
-    b = _distance_image(projection_parts >= 0)
-    flow = cv2.calcOpticalFlowFarneback(a, b, None, 0.5, 4, 21, 5, 7, 1.5, 0)
-    h, w = photo_mask.shape
-    grid_x, grid_y = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
-    warped = cv2.remap(
-        projection_parts.astype(np.float32),
-        grid_x + flow[..., 0],
-        grid_y + flow[..., 1],
-        interpolation=cv2.INTER_NEAREST,
-        borderMode=cv2.BORDER_CONSTANT,
-        borderValue=-1,
-    ).astype(np.int64)
-    if (warped >= 0).any():
-        _, (iy, ix) = ndimage.distance_transform_edt(warped < 0, return_indices=True)
-        warped = warped[iy, ix]
-    return np.where(photo_mask, warped, -1)
 
 
 def _photo_at(inference: Inference) -> tuple[np.ndarray, np.ndarray, int]:

@@ -144,7 +144,10 @@ class Evaluator:
                 self.floors.probs(floor, inference.prepared.rgb, regions.exemplar_masks),
                 self.floors.probs(floor, inference.translation.color, regions.projection_masks),
             ]
-            assigned[floor] = [a.material_id for a in assign_from(shape, regions, *probs, top_k=1)]
+            photo = self.floors.probs(floor, inference.prepared.rgb, regions.photo_masks)
+            assigned[floor] = [
+                a.material_id for a in assign_from(shape, regions, *probs, top_k=1, photo_probs=photo)
+            ]
         alignment = align(self.pipeline, inference)
         assigned["photoshape"] = photoshape(inference, alignment)
         seg_model = self.model(f"segmentation_{category}")

@@ -20,7 +20,7 @@ in metres, ``Shape.frame`` records the scale). Error codes (``InputError.code``)
 ``shape_no_parts``       no node of the scene instantiates a mesh
 ``shape_too_many_nodes`` more than ``MAX_NODES`` nodes (checked before the graph is walked)
 ``shape_graph_too_deep`` a node more than ``MAX_DEPTH`` levels below its scene root
-``shape_unknown_category`` no category given, and none found in labels, root extras or node names
+``shape_unknown_category`` no category given, and none found in labels, root extras, names or geometry
 
 ``check_glb`` runs every check that the header and the JSON answer (all of the above but NaN positions,
 out-of-range index values, data that does not decode and the category) without decoding geometry, so the
@@ -32,6 +32,8 @@ from __future__ import annotations
 import base64
 import json
 import struct
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -51,7 +53,9 @@ from export.glb import (
 )
 from tmt.errors import InputError
 from tmt.labels import CATEGORIES, infer_category, vocabulary
+from tmt.labels.names import category_from_names, label_from_name
 from tmt.shapes import gltf_decode, units
+from tmt.shapes.labelling.labeller import GeometryLabels, PartLabeller
 from tmt.shapes.model import Part, Shape
 from tmt.shapes.primitives import shading_normals
 from tmt.shapes.uv import box_project_uv, has_uv
@@ -68,6 +72,9 @@ DEFAULT_MATERIAL = {
 # nodes, DCC hierarchies a few tens of levels), low enough that walking the graph stays cheap.
 MAX_NODES = 10_000
 MAX_DEPTH = 128
+# Below this the part labeller is guessing between categories: ask the caller instead.
+MIN_CATEGORY_PROBABILITY = 0.6
+CategoryPrior = Callable[[], dict[str, float] | None]
 
 
 # ---------------------------------------------------------------------------------------------- writing
@@ -421,28 +428,37 @@ def _primitive(d: _Doc, prim: dict[str, Any], where: str) -> tuple[np.ndarray, n
     return pos, faces.reshape(-1, 3), uv
 
 
-def _node_mesh(d: _Doc, node_i: int, world: np.ndarray) -> trimesh.Trimesh | None:
+def _node_primitives(d: _Doc, node_i: int, world: np.ndarray) -> list[tuple[trimesh.Trimesh, Any]]:
+    """(mesh in world coordinates, material index or None) of each triangle primitive of a mesh node."""
     node = d.item("nodes", node_i)
     mesh_i = node["mesh"]
     prims = d.item("meshes", mesh_i).get("primitives", [])
-    verts, faces, uvs, base = [], [], [], 0
+    mirrored = np.linalg.det(world[:3, :3]) < 0  # a mirroring transform turns the faces inside out
+    out = []
     for k, prim in enumerate(prims):
         if not isinstance(prim, dict) or prim.get("mode", 4) not in (4, 5, 6):
             continue
         v, f, uv = _primitive(d, prim, f"meshes[{mesh_i}].primitives[{k}]")
-        verts.append(v)
-        faces.append(f + base)
-        uvs.append(uv)
-        base += len(v)
-    if not verts or base == 0 or sum(len(f) for f in faces) == 0:
-        return None
-    v = np.concatenate(verts) @ world[:3, :3].T + world[:3, 3]
-    f = np.concatenate(faces)
-    if np.linalg.det(world[:3, :3]) < 0:  # a mirroring transform turns the faces inside out
-        f = f[:, ::-1]
-    if all(uv is not None for uv in uvs):
-        return trimesh.Trimesh(v, f, visual=TextureVisuals(uv=np.concatenate(uvs)), process=False)
-    return box_project_uv(trimesh.Trimesh(v, f, process=False))
+        if len(v) == 0 or len(f) == 0:
+            continue
+        v = v @ world[:3, :3].T + world[:3, 3]
+        f = f[:, ::-1] if mirrored else f
+        visual = TextureVisuals(uv=uv) if uv is not None else None
+        out.append((trimesh.Trimesh(v, f, visual=visual, process=False), prim.get("material")))
+    return out
+
+
+def _joined(pieces: list[trimesh.Trimesh]) -> trimesh.Trimesh:
+    """One mesh of ``pieces``, keeping UVs only when every piece has them."""
+    if len(pieces) == 1:
+        mesh = pieces[0]
+    else:
+        base = np.cumsum([0] + [len(m.vertices) for m in pieces[:-1]])
+        v = np.concatenate([m.vertices for m in pieces])
+        f = np.concatenate([m.faces + b for m, b in zip(pieces, base)])
+        uv = np.concatenate([m.visual.uv for m in pieces]) if all(has_uv(m) for m in pieces) else None
+        mesh = trimesh.Trimesh(v, f, visual=TextureVisuals(uv=uv) if uv is not None else None, process=False)
+    return mesh if has_uv(mesh) else box_project_uv(mesh)
 
 
 def _components(mesh: trimesh.Trimesh) -> list[trimesh.Trimesh]:
@@ -462,41 +478,76 @@ def _extras(obj: Any) -> dict[str, Any]:
     return extras if isinstance(extras, dict) else {}
 
 
-def _pick_category(d: _Doc, names: list[str], hints: list[str], category: str | None) -> str:
+def _pick_category(
+    d: _Doc,
+    names: list[str],
+    hints: list[str],
+    category: str | None,
+    geometry: GeometryLabels | None,
+    category_prior: CategoryPrior | None,
+) -> tuple[str, str]:
+    """(category, where from): the caller's, else what the file states (labels, extras, names), else
+    the geometry's guess times the photo's (``category_prior``, asked only then)."""
     if category is not None:
         if category not in CATEGORIES:
             raise d.fail("shape_unknown_category", f"unknown category {category!r}")
-        return category
+        return category, "caller"
     found = infer_category([h for h in hints if any(h in vocabulary(c) for c in CATEGORIES)])
     if found:
-        return found
+        return found, "file"
     for obj in [*(d.list("nodes")), d.doc]:
         cat = _extras(obj).get("category")
         if cat in CATEGORIES:
-            return cat
-    # Last resort: the category whose vocabulary recognises the most node names, if it is unique.
-    scores = {c: sum(vocabulary(c).resolve(n) is not None for n in names) for c in CATEGORIES}
+            return cat, "file"
+    found = category_from_names(names)  # "GlamVelvetSofa" is a chair
+    if found:
+        return found, "file"
+    # The category whose vocabulary recognises the most part names, if it is unique.
+    scores = {c: sum(label_from_name(c, n) is not None for n in names) for c in CATEGORIES}
     best = sorted(scores.values())
     if best[-1] > 0 and best[-1] > best[-2]:
-        return max(scores, key=scores.__getitem__)
+        return max(scores, key=scores.__getitem__), "file"
+    if geometry is not None:
+        probs = np.array([geometry.category_probs[c] for c in CATEGORIES])
+        prior = category_prior() if category_prior is not None else None
+        if prior:  # independent evidence: multiply and renormalise
+            probs = probs * np.array([prior.get(c, 0.0) for c in CATEGORIES])
+            probs = probs / max(probs.sum(), 1e-12)
+        if probs.max() >= MIN_CATEGORY_PROBABILITY:
+            return CATEGORIES[int(probs.argmax())], "geometry+photo" if prior else "geometry"
     raise d.fail(
         "shape_unknown_category",
-        "cannot tell whether this is a chair, table or bed; "
-        "pass the category or label the parts (node extras.part_label)",
+        "cannot tell whether this is a chair, table or bed (nothing in the file names it and its geometry is "
+        "ambiguous); pass the category (options.category, or --category) or label the parts (node extras.part_label)",
     )
 
 
-def read_glb(path: str | Path, *, category: str | None = None, max_faces: int = 500_000) -> Shape:
+def read_glb(
+    path: str | Path,
+    *,
+    category: str | None = None,
+    max_faces: int = 500_000,
+    labeller: PartLabeller | None = None,
+    category_prior: CategoryPrior | None = None,
+) -> Shape:
     """Read a part-segmented shape from a GLB file, checking it thoroughly first.
 
-    Parts are the mesh-carrying nodes of the default scene, in world coordinates. A part's label is its
-    node's ``extras.part_label`` if that resolves in the category's vocabulary, else its node (or mesh)
-    name resolved with ``Vocabulary.resolve``, else the category root label (the name is kept). A file
-    that is one unlabelled mesh is split into connected components named ``component_<k>``. Parts keep
-    the file's UVs (TEXCOORD_0) or get box-projected metric UVs. ``Part.transform`` is the part's node
-    world matrix (4, 4) float64 (split components share their node's), so a writer can keep the layout.
-    A file in centimetres or millimetres is read in metres, with ``Shape.frame`` the scale that was applied
-    (also in ``Part.transform``).
+    Parts are the mesh-carrying nodes of the default scene, in world coordinates; a node without a part
+    name whose mesh holds several materials gives one part per material (``<node>_<material>``), and a
+    file that is one unlabelled mesh is split into its connected components (``component_<k>``).
+
+    A part's label (``Part.label_source``) is its node's ``extras.part_label`` if that resolves in the
+    category's vocabulary (``extras``), else the first of its node, mesh and material names that
+    ``tmt.labels.names.label_from_name`` resolves (``name``), else the ``labeller``'s guess from its
+    geometry (``geometry``, with its probability), else the category root (``none``). The category is the
+    caller's, else the labels', the root's extras, the names' (``GlamVelvetSofa`` is a chair), and last
+    the labeller's from the geometry, weighed by ``category_prior()`` (the photo's category
+    probabilities; called only then) when given; ``Shape.category_source`` says which.
+
+    Parts keep the file's UVs (TEXCOORD_0) or get box-projected metric UVs. ``Part.transform`` is the
+    part's node world matrix (4, 4) float64 (shared by the parts split from one node), so a writer can
+    keep the layout. A file in centimetres or millimetres is read in metres, with ``Shape.frame`` the
+    scale that was applied (also in ``Part.transform``).
 
     Raises
     ------
@@ -513,7 +564,7 @@ def read_glb(path: str | Path, *, category: str | None = None, max_faces: int = 
         raise InputError(src, "shape_unreadable", f"cannot read the file: {err.strerror or err}") from err
     if not data:
         raise InputError(src, "shape_empty", "the file is empty (0 bytes)")
-    return _guarded(src, lambda: _read(src, p, data, category, max_faces))
+    return _guarded(src, lambda: _read(src, p, data, category, max_faces, labeller, category_prior))
 
 
 def check_glb(data: bytes, src: str = "shape", *, max_faces: int = 500_000) -> None:
@@ -585,46 +636,138 @@ def _inspect(src: str, data: bytes, max_faces: int) -> tuple[_Doc, list[tuple[in
     return d, mesh_nodes
 
 
-def _read(src: str, p: Path, data: bytes, category: str | None, max_faces: int) -> Shape:
-    d, mesh_nodes = _inspect(src, data, max_faces)
-    entries, used = [], set()
+@dataclass
+class _Entry:
+    """A part before its label is known: its name, what the file says of it, and its mesh."""
+
+    name: str
+    mesh: trimesh.Trimesh
+    transform: np.ndarray
+    names: list[str]  # node, mesh and material names, for the name rules
+    hint: str | None = None  # extras.part_label
+    label: str | None = None
+    source: str = "none"
+    confidence: float = 0.0
+
+
+def _material_name(d: _Doc, index: Any) -> str | None:
+    materials = d.list("materials")
+    if isinstance(index, int) and 0 <= index < len(materials) and isinstance(materials[index], dict):
+        name = materials[index].get("name")
+        return name if isinstance(name, str) and name else None
+    return None
+
+
+def _entries(d: _Doc, mesh_nodes: list[tuple[int, np.ndarray]]) -> list[_Entry]:
+    """One entry per mesh node; a node whose mesh holds several materials gives one per material.
+
+    A part's own name (extras.part_label, node or mesh name) wins; only a node that has none of those
+    is split by material, since a file that merges a chair into one mesh still keeps its fabric and its
+    wood in different primitives.
+    """
+    entries = []
     for i, world in mesh_nodes:
-        mesh = _node_mesh(d, i, world)
-        if mesh is None:
+        prims = _node_primitives(d, i, world)
+        if not prims:
             continue
         node = d.item("nodes", i)
         mesh_name = d.item("meshes", node["mesh"]).get("name")
-        name = str(node.get("name") or mesh_name or f"node_{i}")
-        base, k = name, 1
-        while name in used:  # names must be unique within a shape
-            name, k = f"{base}_{k}", k + 1
-        used.add(name)
+        node_names = [x for x in (node.get("name"), mesh_name) if isinstance(x, str) and x]
+        name = node_names[0] if node_names else f"node_{i}"
         hint = _extras(node).get("part_label")
-        names = [x for x in (node.get("name"), mesh_name) if isinstance(x, str)]
-        entries.append((name, hint if isinstance(hint, str) else None, names, mesh, world))
+        hint = hint if isinstance(hint, str) else None
+        by_material: dict[Any, list[trimesh.Trimesh]] = {}
+        for mesh, material in prims:
+            by_material.setdefault(material, []).append(mesh)
+        if len(by_material) > 1 and hint is None:
+            for material, pieces in by_material.items():
+                mat_name = _material_name(d, material)
+                entries.append(_Entry(f"{name}_{mat_name or f'material_{material}'}", _joined(pieces), world,
+                                      [*node_names, *([mat_name] if mat_name else [])]))
+        else:
+            mat_names = [n for n in (_material_name(d, m) for m in by_material) if n]
+            entries.append(_Entry(name, _joined([m for m, _ in prims]), world, [*node_names, *mat_names], hint))
+    used: set[str] = set()
+    for e in entries:  # names must be unique within a shape
+        base, k = e.name, 1
+        while e.name in used:
+            e.name, k = f"{base}_{k}", k + 1
+        used.add(e.name)
+    return entries
+
+
+def _split_components(entries: list[_Entry]) -> list[_Entry]:
+    """A file that is one unlabelled mesh: its connected pieces become the parts."""
+    if len(entries) != 1 or entries[0].label is not None:
+        return entries
+    only = entries[0]
+    pieces = _components(only.mesh)
+    if len(pieces) == 1:
+        return entries
+    return [
+        _Entry(f"component_{k}", m if has_uv(m) else box_project_uv(m), only.transform, only.names)
+        for k, m in enumerate(pieces)
+    ]
+
+
+def _read(
+    src: str,
+    p: Path,
+    data: bytes,
+    category: str | None,
+    max_faces: int,
+    labeller: PartLabeller | None,
+    category_prior: CategoryPrior | None,
+) -> Shape:
+    d, mesh_nodes = _inspect(src, data, max_faces)
+    entries = _entries(d, mesh_nodes)
     if not entries:
         raise d.fail("shape_empty", "the meshes hold no triangles")
-
-    cat = _pick_category(d, [n for e in entries for n in e[2]], [e[1] for e in entries if e[1]], category)
-    vocab = vocabulary(cat)
-    parts = []
-    for name, hint, names, mesh, world in entries:
-        label = next((lab for lab in map(vocab.resolve, [hint] * bool(hint) + names) if lab), cat)
-        parts.append(Part(name, label, mesh, transform=world))
-    if len(parts) == 1 and parts[0].label == cat:
-        pieces = _components(parts[0].mesh)
-        if len(pieces) > 1:
-            world = parts[0].transform
-            parts = [
-                Part(f"component_{k}", cat, m if has_uv(m) else box_project_uv(m), transform=world)
-                for k, m in enumerate(pieces)
-            ]
     roots = [n for n in d.list("nodes") if isinstance(n, dict) and "category" in _extras(n)]
     root = roots[0] if roots else {}
+    scene_names = [n for n in (root.get("name"), *(s.get("name") for s in d.list("scenes") if isinstance(s, dict)))
+                   if isinstance(n, str)]
+    names = [n for e in entries for n in e.names] + scene_names
+    hints = [e.hint for e in entries if e.hint]
+
+    def geometry_of(items: list[_Entry]) -> GeometryLabels | None:
+        return labeller.label([e.mesh for e in items]) if labeller is not None else None
+
+    # The geometry is asked only when the file does not say enough: it costs a few ms per part.
+    stated = category or infer_category([h for h in hints if any(h in vocabulary(c) for c in CATEGORIES)])
+    geometry = None if stated else geometry_of(entries)
+    cat, cat_source = _pick_category(d, names, hints, category, geometry, category_prior)
+    vocab = vocabulary(cat)
+    for e in entries:
+        if e.hint and vocab.resolve(e.hint):
+            e.label, e.source, e.confidence = vocab.resolve(e.hint), "extras", 1.0
+            continue
+        for n in e.names:
+            found = label_from_name(cat, n)
+            if found:
+                e.label, e.source, e.confidence = found, "name", 1.0
+                break
+    entries = _split_components(entries)
+    if any(e.label is None for e in entries):
+        if geometry is None or len(geometry.labels[cat]) != len(entries):
+            geometry = geometry_of(entries)
+        for k, e in enumerate(entries):
+            if e.label is not None:
+                continue
+            if geometry is None:
+                e.label, e.source, e.confidence = cat, "none", 0.0
+            else:
+                e.label, e.source = geometry.labels[cat][k], "geometry"
+                e.confidence = geometry.confidence[cat][k]
+    parts = [
+        Part(e.name, e.label, e.mesh, transform=e.transform, label_source=e.source, label_confidence=e.confidence)
+        for e in entries
+    ]
     return Shape(
         category=cat,
         family=str(_extras(root).get("family", "unknown")),
         name=str(root.get("name") or p.stem),
         parts=parts,
         frame=d.frame,
+        category_source=cat_source,
     )

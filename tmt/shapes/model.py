@@ -17,13 +17,17 @@ class Part:
     normals, and ``mesh.visual.uv`` holds metric UVs (n, 2). ``transform`` is the (4, 4) float64 world
     matrix of the node the part was read from, into the mesh's coordinates (``Shape.frame`` @ the file's
     node world matrix; None for generated shapes); the mesh is already in world coordinates, the matrix
-    only lets a writer keep the input's node layout.
+    only lets a writer keep the input's node layout. ``label_source`` says how the label was found
+    (``generated``, ``extras``, ``name``, ``geometry`` or ``none``) and ``label_confidence`` how sure it is
+    (1 for a label the file states, the part labeller's probability).
     """
 
     name: str
     label: str
     mesh: trimesh.Trimesh
     transform: np.ndarray | None = field(default=None, compare=False)
+    label_source: str = field(default="generated", compare=False)
+    label_confidence: float = field(default=1.0, compare=False)
 
 
 @dataclass
@@ -33,6 +37,8 @@ class Shape:
     ``frame`` is the (4, 4) float64 matrix that took the input file's coordinates to the parts' metres (a
     uniform scale, for a file in centimetres or millimetres; None when the file was in metres or the shape
     was generated): a writer applies its inverse to give back the file's own units.
+    ``category_source`` says where a read shape's category came from: ``caller``, ``file`` (labels,
+    extras or names) or ``geometry`` (the part labeller, with the photo's guess where there is one).
     """
 
     category: str
@@ -40,6 +46,7 @@ class Shape:
     name: str
     parts: list[Part] = field(default_factory=list)
     frame: np.ndarray | None = field(default=None, compare=False)
+    category_source: str = field(default="generated", compare=False)
 
     def face_count(self) -> int:
         return int(sum(len(p.mesh.faces) for p in self.parts))

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 OUTPUT_NAMES = ("azimuth_logits", "azimuth_sincos", "elevation_deg", "fov_deg")
+CATEGORY_OUTPUT = "category_logits"  # the pose network on the backbone also tells the photo's category
 
 
 def wrap_deg(angle):
