@@ -57,6 +57,7 @@ def decode(outputs, config=None, *, mode: str = "hybrid", bins: int | None = Non
         raise ValueError(f"mode must be one of {DECODE_MODES}, got {mode!r}")
     if isinstance(outputs, dict):
         outputs = [outputs[name] for name in OUTPUT_NAMES]
+    outputs = list(outputs)[: len(OUTPUT_NAMES)]  # a category output after the pose's is not decoded here
     arrays = [
         o.detach().cpu().numpy() if hasattr(o, "detach") else np.asarray(o) for o in outputs
     ]  # torch or numpy
