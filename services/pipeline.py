@@ -237,20 +237,13 @@ class TransferPipeline:
         if options.category is not None and options.category not in CATEGORIES:
             raise InputError("category", "category_unknown", f"unknown category {options.category!r}; expected one of {', '.join(CATEGORIES)}")
         photo_obj = load_photo(photo, name=photo_name, max_pixels=options.max_pixels)
-        early: dict = {}  # the photo's stages, when the shape's category had to be asked of the photo
-
-        def photo_category() -> dict[str, float] | None:
-            early["prepared"] = prepare_photo(photo_obj, separate_object(photo_obj), FRAME)
-            early["pose"] = estimate_pose(self.pose, early["prepared"].rgb, early["prepared"].mask)
-            return early["pose"].category_probs
-
-        shape_obj = self._read_shape(shape, shape_name, options, photo_category)
+        shape_obj = self._read_shape(shape, shape_name, options)
         done("load")
 
-        prepared = early.get("prepared") or prepare_photo(photo_obj, separate_object(photo_obj), FRAME)
+        prepared = prepare_photo(photo_obj, separate_object(photo_obj), FRAME)
         done("segment")
 
-        pose = early.get("pose") or estimate_pose(self.pose, prepared.rgb, prepared.mask)
+        pose = estimate_pose(self.pose, prepared.rgb, prepared.mask)
         camera = pose.camera_for(shape_obj.bounds())
         done("pose")
 
@@ -271,14 +264,8 @@ class TransferPipeline:
         model = self.model(PART_LABELLER)
         return PartLabeller(model.sidecar["classes"], lambda rows: model.run(**{LABELLER_INPUT: rows}))
 
-    def _read_shape(self, shape, shape_name, options: TransferOptions, category_prior=None) -> Shape:
-        read = partial(
-            read_glb,
-            category=options.category,
-            max_faces=options.max_faces,
-            labeller=self.labeller,
-            category_prior=category_prior,
-        )
+    def _read_shape(self, shape, shape_name, options: TransferOptions) -> Shape:
+        read = partial(read_glb, category=options.category, max_faces=options.max_faces, labeller=self.labeller)
         if isinstance(shape, bytes):
             import tempfile
 
@@ -288,8 +275,6 @@ class TransferPipeline:
                 try:
                     return read(tmp.name)
                 except InputError as err:
-                    if err.source != tmp.name:  # the photo's, met while asking it for the category
-                        raise
                     raise InputError(shape_name or "shape", err.code, err.message) from None
         return read(shape)
 

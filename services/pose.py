@@ -9,7 +9,7 @@ import numpy as np
 from services.models import OnnxModel
 from services.preprocess import framed, normalise
 from tmt.render.camera import Camera, framing_distance
-from tmt.vision.pose_angles import CATEGORY_OUTPUT, decode
+from tmt.vision.pose_angles import decode
 
 
 @dataclass
@@ -19,7 +19,6 @@ class PoseEstimate:
     fov_deg: float
     confidence: float
     mirror_probability: float
-    category_probs: dict[str, float] | None = None  # what the photo shows, where the model tells it
 
     def camera_for(self, bounds: np.ndarray) -> Camera:
         """A camera at this pose framing an object with ``bounds`` (2, 3); the crops make distance moot."""
@@ -35,17 +34,10 @@ def estimate_pose(model: OnnxModel, rgb: np.ndarray, mask: np.ndarray) -> PoseEs
     outputs = model.run(image=normalise(crop, model.sidecar)[None])
     azimuth = model.sidecar["azimuth"]
     decoded = decode(outputs, bins=int(azimuth["bins"]), mode=azimuth.get("decode_mode", "hybrid"))
-    category_probs = None
-    if CATEGORY_OUTPUT in outputs:
-        logits = outputs[CATEGORY_OUTPUT][0].astype(np.float64)
-        probs = np.exp(logits - logits.max())
-        probs /= probs.sum()
-        category_probs = dict(zip(model.sidecar["category"]["categories"], probs.round(4).tolist()))
     return PoseEstimate(
         azimuth_deg=round(float(decoded["azimuth_deg"][0]), 3),
         elevation_deg=round(float(decoded["elevation_deg"][0]), 3),
         fov_deg=round(float(decoded["fov_deg"][0]), 3),
         confidence=float(decoded["confidence"][0]),
         mirror_probability=float(decoded["mirror_probability"][0]),
-        category_probs=category_probs,
     )

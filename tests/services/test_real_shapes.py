@@ -39,7 +39,7 @@ def test_sheen_chair_without_names_or_category_from_a_real_photo(pipeline, tmp_p
     comes back fabric of the photo's colour, the legs wood."""
     anonymous = without_names(SHAPES / "SheenChair.glb", tmp_path / "SheenChair.glb")
     report = _transfer(pipeline, tmp_path, "wayfair_slipper_chair_teal.jpg", anonymous)
-    assert report["category"] == "chair" and report["category_source"].startswith("geometry")
+    assert report["category"] == "chair" and report["category_source"] == "geometry"
     names = [p.name for p in read_glb(SHAPES / "SheenChair.glb", category="chair").parts]  # in file order
     parts = dict(zip(names, report["parts"]))
     assert all(p["label_source"] == "geometry" for p in report["parts"])

@@ -32,7 +32,6 @@ from __future__ import annotations
 import base64
 import json
 import struct
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -74,7 +73,6 @@ MAX_NODES = 10_000
 MAX_DEPTH = 128
 # Below this the part labeller is guessing between categories: ask the caller instead.
 MIN_CATEGORY_PROBABILITY = 0.6
-CategoryPrior = Callable[[], dict[str, float] | None]
 
 
 # ---------------------------------------------------------------------------------------------- writing
@@ -484,10 +482,9 @@ def _pick_category(
     hints: list[str],
     category: str | None,
     geometry: GeometryLabels | None,
-    category_prior: CategoryPrior | None,
 ) -> tuple[str, str]:
     """(category, where from): the caller's, else what the file states (labels, extras, names), else
-    the geometry's guess times the photo's (``category_prior``, asked only then)."""
+    the part labeller's guess from the geometry."""
     if category is not None:
         if category not in CATEGORIES:
             raise d.fail("shape_unknown_category", f"unknown category {category!r}")
@@ -508,13 +505,9 @@ def _pick_category(
     if best[-1] > 0 and best[-1] > best[-2]:
         return max(scores, key=scores.__getitem__), "file"
     if geometry is not None:
-        probs = np.array([geometry.category_probs[c] for c in CATEGORIES])
-        prior = category_prior() if category_prior is not None else None
-        if prior:  # independent evidence: multiply and renormalise
-            probs = probs * np.array([prior.get(c, 0.0) for c in CATEGORIES])
-            probs = probs / max(probs.sum(), 1e-12)
-        if probs.max() >= MIN_CATEGORY_PROBABILITY:
-            return CATEGORIES[int(probs.argmax())], "geometry+photo" if prior else "geometry"
+        cat, prob = max(geometry.category_probs.items(), key=lambda kv: kv[1])
+        if prob >= MIN_CATEGORY_PROBABILITY:
+            return cat, "geometry"
     raise d.fail(
         "shape_unknown_category",
         "cannot tell whether this is a chair, table or bed (nothing in the file names it and its geometry is "
@@ -528,7 +521,6 @@ def read_glb(
     category: str | None = None,
     max_faces: int = 500_000,
     labeller: PartLabeller | None = None,
-    category_prior: CategoryPrior | None = None,
 ) -> Shape:
     """Read a part-segmented shape from a GLB file, checking it thoroughly first.
 
@@ -541,8 +533,7 @@ def read_glb(
     ``tmt.labels.names.label_from_name`` resolves (``name``), else the ``labeller``'s guess from its
     geometry (``geometry``, with its probability), else the category root (``none``). The category is the
     caller's, else the labels', the root's extras, the names' (``GlamVelvetSofa`` is a chair), and last
-    the labeller's from the geometry, weighed by ``category_prior()`` (the photo's category
-    probabilities; called only then) when given; ``Shape.category_source`` says which.
+    the labeller's from the geometry; ``Shape.category_source`` says which.
 
     Parts keep the file's UVs (TEXCOORD_0) or get box-projected metric UVs. ``Part.transform`` is the
     part's node world matrix (4, 4) float64 (shared by the parts split from one node), so a writer can
@@ -564,7 +555,7 @@ def read_glb(
         raise InputError(src, "shape_unreadable", f"cannot read the file: {err.strerror or err}") from err
     if not data:
         raise InputError(src, "shape_empty", "the file is empty (0 bytes)")
-    return _guarded(src, lambda: _read(src, p, data, category, max_faces, labeller, category_prior))
+    return _guarded(src, lambda: _read(src, p, data, category, max_faces, labeller))
 
 
 def check_glb(data: bytes, src: str = "shape", *, max_faces: int = 500_000) -> None:
@@ -717,7 +708,6 @@ def _read(
     category: str | None,
     max_faces: int,
     labeller: PartLabeller | None,
-    category_prior: CategoryPrior | None,
 ) -> Shape:
     d, mesh_nodes = _inspect(src, data, max_faces)
     entries = _entries(d, mesh_nodes)
@@ -736,7 +726,7 @@ def _read(
     # The geometry is asked only when the file does not say enough: it costs a few ms per part.
     stated = category or infer_category([h for h in hints if any(h in vocabulary(c) for c in CATEGORIES)])
     geometry = None if stated else geometry_of(entries)
-    cat, cat_source = _pick_category(d, names, hints, category, geometry, category_prior)
+    cat, cat_source = _pick_category(d, names, hints, category, geometry)
     vocab = vocabulary(cat)
     for e in entries:
         if e.hint and vocab.resolve(e.hint):

@@ -38,7 +38,7 @@ class Shape:
     uniform scale, for a file in centimetres or millimetres; None when the file was in metres or the shape
     was generated): a writer applies its inverse to give back the file's own units.
     ``category_source`` says where a read shape's category came from: ``caller``, ``file`` (labels,
-    extras or names) or ``geometry`` (the part labeller, with the photo's guess where there is one).
+    extras or names) or ``geometry`` (the part labeller).
     """
 
     category: str

@@ -9,7 +9,6 @@ from __future__ import annotations
 import numpy as np
 
 OUTPUT_NAMES = ("azimuth_logits", "azimuth_sincos", "elevation_deg", "fov_deg")
-CATEGORY_OUTPUT = "category_logits"  # the pose network on the backbone also tells the photo's category
 
 
 def wrap_deg(angle):
@@ -57,7 +56,6 @@ def decode(outputs, config=None, *, mode: str = "hybrid", bins: int | None = Non
         raise ValueError(f"mode must be one of {DECODE_MODES}, got {mode!r}")
     if isinstance(outputs, dict):
         outputs = [outputs[name] for name in OUTPUT_NAMES]
-    outputs = list(outputs)[: len(OUTPUT_NAMES)]  # a category output after the pose's is not decoded here
     arrays = [
         o.detach().cpu().numpy() if hasattr(o, "detach") else np.asarray(o) for o in outputs
     ]  # torch or numpy
