@@ -149,7 +149,18 @@ def without_names(src: Path, dst: Path) -> Path:
     return dst
 
 
-@pytest.mark.parametrize("name", ["SheenChair.glb", "GlamVelvetSofa.glb"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "SheenChair.glb",
+        "GlamVelvetSofa.glb",
+        "sofa_03.glb",
+        "wooden_table_02.glb",
+        "painted_wooden_stool.glb",
+        "mid_century_lounge_chair.glb",
+        "modern_coffee_table_01.glb",
+    ],
+)
 def test_real_furniture_with_its_names_removed_gets_its_category_and_groups(tmp_path, labeller, name):
     truth = TRUTH[name]
     published = read_glb(DATA / name, labeller=labeller)
