@@ -176,3 +176,14 @@ def test_real_furniture_with_its_names_removed_gets_its_category_and_groups(tmp_
                 misses.append(f"{name}:{pub.name}={part.label.split('/')[-1]}")
     assert scored >= 40
     assert right / scored >= REAL_GROUP_FLOOR, f"{right} of {scored} parts in the right group; missed {misses}"
+
+
+def test_one_blob_is_not_guessed(tmp_path, labeller):
+    """A file of one connected piece says nothing of what it is: the category must come from the caller."""
+    blob = trimesh.creation.box((0.8, 0.9, 0.7))
+    blob.apply_translation((0, 0.45, 0))
+    path = anonymous_glb(tmp_path / "blob.glb", [blob])
+    with pytest.raises(InputError) as err:
+        read_glb(path, labeller=labeller)
+    assert err.value.code == "shape_unknown_category"
+    assert read_glb(path, category="table", labeller=labeller).parts[0].label_source == "geometry"

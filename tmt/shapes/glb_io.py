@@ -723,9 +723,11 @@ def _read(
     def geometry_of(items: list[_Entry]) -> GeometryLabels | None:
         return labeller.label([e.mesh for e in items]) if labeller is not None else None
 
-    # The geometry is asked only when the file does not say enough: it costs a few ms per part.
+    # The geometry is asked only when the file does not say enough (it costs a few ms per part), and
+    # only of two parts or more: one blob says nothing of what it is.
     stated = category or infer_category([h for h in hints if any(h in vocabulary(c) for c in CATEGORIES)])
-    geometry = None if stated else geometry_of(entries)
+    pieces = entries if stated else _split_components(entries)
+    geometry = geometry_of(pieces) if not stated and len(pieces) > 1 else None
     cat, cat_source = _pick_category(d, names, hints, category, geometry)
     vocab = vocabulary(cat)
     for e in entries:
@@ -739,7 +741,7 @@ def _read(
                 break
     entries = _split_components(entries)
     if any(e.label is None for e in entries):
-        if geometry is None or len(geometry.labels[cat]) != len(entries):
+        if geometry is None or len(geometry.labels[cat]) != len(entries):  # asked of other pieces
             geometry = geometry_of(entries)
         for k, e in enumerate(entries):
             if e.label is not None:
