@@ -739,7 +739,9 @@ def _read(
             if found:
                 e.label, e.source, e.confidence = found, "name", 1.0
                 break
-    entries = _split_components(entries)
+    # The category's pieces are these parts if the one mesh is still unlabelled: split once.
+    unchanged = pieces is not entries and all(e.label is None for e in entries)
+    entries = pieces if unchanged else _split_components(entries)
     if any(e.label is None for e in entries):
         if geometry is None or len(geometry.labels[cat]) != len(entries):  # asked of other pieces
             geometry = geometry_of(entries)

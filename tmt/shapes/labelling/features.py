@@ -55,7 +55,9 @@ def shape_and_part_features(meshes: list[trimesh.Trimesh]) -> tuple[np.ndarray, 
         ]
     )
 
-    extents = np.array([m.bounds[1] - m.bounds[0] for m in meshes])
+    bounds = np.array([m.bounds for m in meshes])  # (parts, 2, 3)
+    extents = bounds[:, 1] - bounds[:, 0]
+    centres = bounds.mean(axis=1)
     rows = []
     for mesh, (area, centre, normal), part_ext in zip(meshes, surfaces, extents):
         a = max(float(area.sum()), 1e-12)
@@ -67,7 +69,6 @@ def shape_and_part_features(meshes: list[trimesh.Trimesh]) -> tuple[np.ndarray, 
         twins = np.sum(np.all(np.abs(extents - part_ext) <= 0.1 * np.maximum(part_ext, 0.01), axis=1)) - 1
         # A mirror image across the x = mid plane: what sets the left arm apart from the seat.
         mirrored = np.array([2 * mid[0] - c[0], c[1], c[2]])
-        centres = np.array([m.bounds.mean(axis=0) for m in meshes])
         mirror_gap = np.min(np.linalg.norm(centres - mirrored, axis=1)) / size
         rows.append(
             np.concatenate(
