@@ -1,10 +1,10 @@
 """Material assignment from the two (colour, segmentation) pairs (paper section 4.3).
 
 A part whose label appears in the translated segmentation P̂_s takes the prediction made on
-the exemplar pair (P_c, P̂_s), averaged over its sub-regions weighted by area; a part the
-exemplar lacks takes the prediction made on the photo region it covers at the estimated pose (its
-projection warped onto the photo's silhouette, ``services.photo_alignment``), else the one made on
-the projection pair (Ô_c, O_s). A part hidden
+the exemplar pair (P_c, P̂_s), averaged over its sub-regions weighted by area and blended with the
+prediction on the photo region it covers at the estimated pose (its projection warped onto the
+photo's silhouette, ``services.photo_alignment``; ``PHOTO_SHARE``); a part the exemplar lacks takes
+the photo region's prediction alone, else the one made on the projection pair (Ô_c, O_s). A part hidden
 in the projection as well inherits from a visible part with the same label, else the same
 material group (legs with legs, frame with frame), else the whole object's mean, so every
 part gets a material.
@@ -21,6 +21,10 @@ from tmt.data.assign import material_group
 EXEMPLAR_PAIR = "exemplar_pair"
 PROJECTION_PAIR = "projection_pair"
 PHOTO_PROJECTION = "photo_projection"
+# The share of a part's photo region at the estimated pose in its prediction beside its P̂_s regions.
+# Chosen on tmt eval and tmt eval --real (docs/ablations.md): P̂_s alone puts a label on the wrong pixels
+# often enough that a real photo's colour comes back 12.5 CIEDE2000 off, blended 8.4.
+PHOTO_SHARE = 0.5
 
 
 @dataclass
@@ -71,7 +75,10 @@ def assign_parts(
     chosen: list[tuple[np.ndarray, str] | None] = []
     for index, (_, label) in enumerate(parts):
         if exemplar_regions.get(label):
-            chosen.append((_weighted(exemplar_regions[label]), EXEMPLAR_PAIR))
+            probs = _weighted(exemplar_regions[label])
+            if photo_regions.get(index):
+                probs = (1.0 - PHOTO_SHARE) * probs + PHOTO_SHARE * _weighted(photo_regions[index])
+            chosen.append((probs, EXEMPLAR_PAIR))
         elif photo_regions.get(index):
             chosen.append((_weighted(photo_regions[index]), PHOTO_PROJECTION))
         elif projection_regions.get(index):

@@ -357,7 +357,7 @@ class PairRegions:
 
     exemplar_labels: list[str]  # the label path of each exemplar region (from P̂_s)
     projection_labels: list[str]  # the label path of each visible part
-    photo_parts: list[int] = field(default_factory=list)  # parts P̂_s lacks that cover the photo at the pose
+    photo_parts: list[int] = field(default_factory=list)  # visible parts that cover the photo at the pose
     photo_masks: list[np.ndarray] = field(default_factory=list)  # their photo regions (the aligned projection)
 
     @property
@@ -375,13 +375,13 @@ def pair_regions(shape: Shape, prepared, projection, translation) -> PairRegions
     visible = [i for i in range(len(shape.parts)) if (proj_parts == i).sum() >= MIN_REGION_PX]
     vocab = vocabulary(shape.category)
     exemplar_labels = [vocab.path_of(r.label_id) for r in regions]
-    # Parts whose label P̂_s lacks (a labeller's guess, a label the network never learnt) still read the
-    # photo where they lie: the projection warped onto the photo's silhouette.
-    missing = [i for i in visible if shape.parts[i].label not in set(exemplar_labels)]
+    # Every visible part also reads the photo where it lies at the estimated pose (the projection warped
+    # onto the photo's silhouette): the only photo region of a part whose label P̂_s lacks, and a check on
+    # P̂_s where it has the label but puts it on the wrong pixels.
     photo_parts, photo_masks = [], []
-    if missing and photo_mask.any():
+    if visible and photo_mask.any():
         aligned = align_parts(proj_parts, photo_mask)
-        for i in missing:
+        for i in visible:
             mask = aligned == i
             if mask.sum() >= MIN_REGION_PX:
                 photo_parts.append(i)
