@@ -69,18 +69,22 @@ def assign_parts(
     parts : (name, label path) per part, in the shape's order.
     exemplar_regions : label path -> predictions on the exemplar pair's sub-regions of that label.
     projection_regions : part index -> predictions on the projection pair for that part's mask.
-    photo_regions : part index -> predictions on the photo region the part covers at the estimated pose.
+    photo_regions : part index -> predictions on the photo region the part covers at the estimated pose
+        (pooled over the parts of each label).
     """
-    photo_regions = photo_regions or {}
+    # The photo regions pooled by label, as P̂_s's are: parts of one label (four legs) keep one material.
+    photo_by_label: dict[str, list[RegionPrediction]] = {}
+    for index, regions in (photo_regions or {}).items():
+        photo_by_label.setdefault(parts[index][1], []).extend(regions)
     chosen: list[tuple[np.ndarray, str] | None] = []
     for index, (_, label) in enumerate(parts):
         if exemplar_regions.get(label):
             probs = _weighted(exemplar_regions[label])
-            if photo_regions.get(index):
-                probs = (1.0 - PHOTO_SHARE) * probs + PHOTO_SHARE * _weighted(photo_regions[index])
+            if photo_by_label.get(label):
+                probs = (1.0 - PHOTO_SHARE) * probs + PHOTO_SHARE * _weighted(photo_by_label[label])
             chosen.append((probs, EXEMPLAR_PAIR))
-        elif photo_regions.get(index):
-            chosen.append((_weighted(photo_regions[index]), PHOTO_PROJECTION))
+        elif photo_by_label.get(label) and (photo_regions or {}).get(index):
+            chosen.append((_weighted(photo_by_label[label]), PHOTO_PROJECTION))
         elif projection_regions.get(index):
             chosen.append((_weighted(projection_regions[index]), PROJECTION_PAIR))
         else:
