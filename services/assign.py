@@ -23,7 +23,7 @@ PROJECTION_PAIR = "projection_pair"
 PHOTO_PROJECTION = "photo_projection"
 # The share of a part's photo region at the estimated pose in its prediction beside its P̂_s regions.
 # Chosen on tmt eval and tmt eval --real (docs/ablations.md): P̂_s alone puts a label on the wrong pixels
-# often enough that a real photo's colour comes back 12.5 CIEDE2000 off, blended 8.4.
+# often enough that a real photo's colour comes back 12.5 CIEDE2000 off, blended (pooled by label) 9.2.
 PHOTO_SHARE = 0.5
 
 
