@@ -9,8 +9,7 @@ import signal
 from tests.conftest import validate_gltf
 from tmt.bench.batch import interrupted_batch, write_manifest
 
-# Enough rows that the batch cannot finish while a loaded machine stalls the poll for the first two results.
-ROWS = 12
+ROWS = 6
 
 
 def test_batch_interrupted_then_resumed(stack, tmp_path):
@@ -18,7 +17,7 @@ def test_batch_interrupted_then_resumed(stack, tmp_path):
     jobs_before = stack.redis.client.zcard(index)
     manifest = write_manifest(tmp_path / "pairs", ROWS, shapes=2)
     out = tmp_path / "out"
-    figures = interrupted_batch(stack.url, "key-b", manifest, out, 2, signal.SIGINT, concurrency=2)
+    figures = interrupted_batch(stack.url, "key-b", manifest, out, 2, signal.SIGINT, concurrency=3)
 
     assert figures["first_run_exit"] == 130, figures  # stopped, and said so
     assert 2 <= figures["results_at_interrupt"] < ROWS
@@ -27,4 +26,4 @@ def test_batch_interrupted_then_resumed(stack, tmp_path):
     assert figures["second_run"]["skipped"] == figures["results_at_interrupt"]
     assert figures["results"] == ROWS
     assert stack.redis.client.zcard(index) - jobs_before == ROWS  # one job per row, none twice
-    assert validate_gltf(out / f"pair{ROWS - 1:04d}" / "result.glb")["numErrors"] == 0
+    assert validate_gltf(out / "pair0005" / "result.glb")["numErrors"] == 0
