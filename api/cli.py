@@ -9,6 +9,7 @@ import argparse
 import csv
 import hashlib
 import json
+import signal
 import sys
 import threading
 import time
@@ -303,6 +304,9 @@ def run_batch(
 
 
 def _batch(args: argparse.Namespace) -> int:
+    # Ctrl-C (SIGINT) stops the batch resumably even when it was started with SIGINT ignored, as a shell
+    # script's background job is: Python then installs no KeyboardInterrupt of its own.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     summary = run_batch(args.manifest, ApiClient(args.api, args.key), args.out, args.concurrency)
     print(
         f"{summary['rows']} rows: {summary['succeeded']} succeeded, {summary['skipped']} skipped (done before), "
