@@ -73,8 +73,9 @@ def assign_parts(
         (pooled over the parts of each label).
     """
     # The photo regions pooled by label, as P̂_s's are: parts of one label (four legs) keep one material.
+    photo_regions = photo_regions or {}
     photo_by_label: dict[str, list[RegionPrediction]] = {}
-    for index, regions in (photo_regions or {}).items():
+    for index, regions in photo_regions.items():
         photo_by_label.setdefault(parts[index][1], []).extend(regions)
     chosen: list[tuple[np.ndarray, str] | None] = []
     for index, (_, label) in enumerate(parts):
@@ -83,7 +84,7 @@ def assign_parts(
             if photo_by_label.get(label):
                 probs = (1.0 - PHOTO_SHARE) * probs + PHOTO_SHARE * _weighted(photo_by_label[label])
             chosen.append((probs, EXEMPLAR_PAIR))
-        elif photo_by_label.get(label) and (photo_regions or {}).get(index):
+        elif photo_regions.get(index):  # then its label has pooled photo regions too
             chosen.append((_weighted(photo_by_label[label]), PHOTO_PROJECTION))
         elif projection_regions.get(index):
             chosen.append((_weighted(projection_regions[index]), PROJECTION_PAIR))

@@ -99,8 +99,13 @@ class Inference:
     camera: Camera
     projection: Projection  # O_s (FRAME px)
     translation: Translation  # Ô_c and P̂_s (the translation network's size)
-    segments: np.ndarray  # superpixels of the photo at the translation size
+    regions: PairRegions  # the regions both predictions were made on (the evaluation's floors reuse them)
     assignments: list[PartAssignment]
+
+    @property
+    def segments(self) -> np.ndarray:
+        """SLIC superpixels of the photo at the translation size."""
+        return self.regions.segments
 
 
 def _null_progress(stage: str, fraction: float) -> None:
@@ -255,9 +260,9 @@ class TransferPipeline:
         translation = translate(self.translation[shape_obj.category], projection.labels, prepared.rgb, prepared.mask)
         done("translation")
 
-        assignments, segments = self._predict(shape_obj, prepared, projection, translation, options.top_k)
+        assignments, regions = self._predict(shape_obj, prepared, projection, translation, options.top_k)
         done("predict")
-        return Inference(shape_obj, prepared, pose, camera, projection, translation, segments, assignments)
+        return Inference(shape_obj, prepared, pose, camera, projection, translation, regions, assignments)
 
     @property
     def labeller(self) -> PartLabeller:
@@ -301,7 +306,7 @@ class TransferPipeline:
         assignments = assign_from(
             shape, regions, on_photo[:n_exemplar], projection_probs, top_k, photo_probs=on_photo[n_exemplar:]
         )
-        return assignments, regions.segments
+        return assignments, regions
 
     def _report(self, shape: Shape, pose, camera, assignments, colour_errors, timings) -> dict:
         specs = self.library.specs

@@ -171,10 +171,10 @@ class Labeller(nn.Module):
         return (category, *(head(h) for head in self.label_heads))
 
 
-def _shape_batches(data: dict, ids: np.ndarray, rng: np.random.Generator, per_batch: int):
+def _shape_batches(n_shapes: int, rng: np.random.Generator, per_batch: int):
     """Batches of whole shapes (the category head pools over one shape's rows)."""
-    order = rng.permutation(ids)
-    for start in range(0, len(order), per_batch):
+    order = rng.permutation(n_shapes)
+    for start in range(0, n_shapes, per_batch):
         yield order[start : start + per_batch]
 
 
@@ -199,7 +199,7 @@ def _loss(model: Labeller, data: dict, rows: list[np.ndarray], batch: np.ndarray
 
 
 def evaluate(model: Labeller, data: dict) -> dict:
-    """Label accuracy (by parts and by surface area share is not kept: by parts), per category and merge mode."""
+    """Part label accuracy per category and merge mode, and shape category accuracy."""
     model.eval()
     rows = _rows_by_shape(data)
     hits: dict[str, list[int]] = {}
@@ -255,7 +255,7 @@ def main(argv=None) -> int:
     rows = _rows_by_shape(train)
     steps = 0
     for epoch in range(args.epochs):
-        for batch in _shape_batches(train, np.arange(len(rows)), rng, 32):
+        for batch in _shape_batches(len(rows), rng, 32):
             loss = _loss(model, train, rows, batch)
             opt.zero_grad()
             loss.backward()

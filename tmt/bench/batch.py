@@ -43,22 +43,6 @@ def _results(out: Path) -> int:
     return sum(1 for _ in out.glob("*/result.glb"))
 
 
-# The watcher that sends the signal runs in a process of its own: a caller that stalls (a test process with
-# busy threads) must not let the batch run to its end before the interruption point is seen.
-_WATCHER = """
-import os, sys, time
-from pathlib import Path
-out, pid, sig, after = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
-while sum(1 for _ in out.glob("*/result.glb")) < after:
-    try:
-        os.kill(pid, 0)
-    except OSError:
-        sys.exit(0)
-    time.sleep(0.02)
-os.kill(pid, sig)
-"""
-
-
 def interrupted_batch(
     api: str,
     key: str,
@@ -76,14 +60,11 @@ def interrupted_batch(
     started = time.monotonic()
     with log.open("wb") as fh:
         first = subprocess.Popen(argv, cwd=REPO, stdout=fh, stderr=subprocess.STDOUT)
-        watcher = subprocess.Popen(
-            [sys.executable, "-c", _WATCHER, str(out), str(first.pid), str(int(sig)), str(interrupt_after)]
-        )
-        try:
-            first_code = first.wait(timeout_s)
-        finally:
-            watcher.kill()
-            watcher.wait()
+        deadline = started + timeout_s
+        while _results(out) < interrupt_after and first.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        first.send_signal(sig)
+        first_code = first.wait(120)
     interrupted_at = time.monotonic()
     done_before = _results(out)
     second = subprocess.run(argv, cwd=REPO, capture_output=True, text=True, timeout=timeout_s, check=False)

@@ -24,7 +24,6 @@ from services.pipeline import (
     TransferOptions,
     TransferPipeline,
     assign_from,
-    pair_regions,
     resize_mask,
     resize_rgb,
 )
@@ -138,7 +137,7 @@ class Evaluator:
         assigned = {
             "ours": [a.material_id for a in inference.assignments],
         }
-        regions = pair_regions(shape, inference.prepared, inference.projection, inference.translation)
+        regions = inference.regions
         for floor in FLOORS:
             probs = [
                 self.floors.probs(floor, inference.prepared.rgb, regions.exemplar_masks),

@@ -32,6 +32,7 @@ from __future__ import annotations
 import base64
 import json
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -481,10 +482,10 @@ def _pick_category(
     names: list[str],
     hints: list[str],
     category: str | None,
-    geometry: GeometryLabels | None,
+    geometry: Callable[[], GeometryLabels | None],
 ) -> tuple[str, str]:
     """(category, where from): the caller's, else what the file states (labels, extras, names), else
-    the part labeller's guess from the geometry."""
+    the part labeller's guess from the geometry (``geometry()``, asked only then)."""
     if category is not None:
         if category not in CATEGORIES:
             raise d.fail("shape_unknown_category", f"unknown category {category!r}")
@@ -504,8 +505,9 @@ def _pick_category(
     best = sorted(scores.values())
     if best[-1] > 0 and best[-1] > best[-2]:
         return max(scores, key=scores.__getitem__), "file"
-    if geometry is not None:
-        cat, prob = max(geometry.category_probs.items(), key=lambda kv: kv[1])
+    guess = geometry()
+    if guess is not None:
+        cat, prob = max(guess.category_probs.items(), key=lambda kv: kv[1])
         if prob >= MIN_CATEGORY_PROBABILITY:
             return cat, "geometry"
     raise d.fail(
@@ -720,15 +722,23 @@ def _read(
     names = [n for e in entries for n in e.names] + scene_names
     hints = [e.hint for e in entries if e.hint]
 
-    def geometry_of(items: list[_Entry]) -> GeometryLabels | None:
-        return labeller.label([e.mesh for e in items]) if labeller is not None else None
+    # The geometry is asked only when needed (a few ms a part): the category, when the file does not
+    # say it, and the labels its names do not give. A one-mesh file is asked as its connected pieces.
+    lazy: dict[str, Any] = {}
 
-    # The geometry is asked only when the file does not say enough (it costs a few ms per part), and
-    # only of two parts or more: one blob says nothing of what it is.
-    stated = category or infer_category([h for h in hints if any(h in vocabulary(c) for c in CATEGORIES)])
-    pieces = entries if stated else _split_components(entries)
-    geometry = geometry_of(pieces) if not stated and len(pieces) > 1 else None
-    cat, cat_source = _pick_category(d, names, hints, category, geometry)
+    def pieces() -> list[_Entry]:
+        if "pieces" not in lazy:
+            lazy["pieces"] = _split_components(entries)
+        return lazy["pieces"]
+
+    def category_geometry() -> GeometryLabels | None:
+        if labeller is None or len(pieces()) < 2:  # one blob says nothing of what it is
+            return None
+        if "geometry" not in lazy:
+            lazy["geometry"] = labeller.label([e.mesh for e in pieces()])
+        return lazy["geometry"]
+
+    cat, cat_source = _pick_category(d, names, hints, category, category_geometry)
     vocab = vocabulary(cat)
     for e in entries:
         if e.hint and vocab.resolve(e.hint):
@@ -739,12 +749,12 @@ def _read(
             if found:
                 e.label, e.source, e.confidence = found, "name", 1.0
                 break
-    # The category's pieces are these parts if the one mesh is still unlabelled: split once.
-    unchanged = pieces is not entries and all(e.label is None for e in entries)
-    entries = pieces if unchanged else _split_components(entries)
+    if len(entries) == 1 and entries[0].label is None:
+        entries = pieces()
     if any(e.label is None for e in entries):
-        if geometry is None or len(geometry.labels[cat]) != len(entries):  # asked of other pieces
-            geometry = geometry_of(entries)
+        geometry = lazy.get("geometry") if entries is lazy.get("pieces") else None
+        if geometry is None and labeller is not None:
+            geometry = labeller.label([e.mesh for e in entries])
         for k, e in enumerate(entries):
             if e.label is not None:
                 continue

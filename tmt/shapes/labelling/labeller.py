@@ -19,7 +19,6 @@ from tmt.shapes.labelling.features import shape_and_part_features
 
 INPUT_NAME = "parts"
 OUTPUT_NAMES = ("category", *(f"labels_{c}" for c in CATEGORIES))
-MODEL_NAME = "part_labeller"
 
 
 def _softmax(logits: np.ndarray) -> np.ndarray:
