@@ -90,6 +90,9 @@ models-pose: setup-train $(WORLD)  ## retrain and export the camera pose network
 models-labeller: setup-train  ## the part labeller: labels and category of unlabelled parts from their geometry (generated shapes, ~6 min)
 	$(PY) -m training.labeller --shapes 2000 --val-shapes 300 --epochs 40 --out runs/labeller --export models/part_labeller.onnx
 
+models-object-mask: setup-train $(WORLD)  ## the learned object mask: renders set into drawn rooms (~60 min)
+	$(PY) -m training.object_mask --train 16000 --val 500 --epochs 10 --out runs/object_mask --export models/object_mask.onnx
+
 models-material: setup-train $(WORLD)  ## the material network: pretrained backbone, Settings 1-3 heads, colour rule (Setting 3 ships)
 	$(TMT) train material --data data/chair data/table data/bed --out runs/material --steps 6000 --copies 2 --workers 2
 	$(TMT) export material --run runs/material --setting 3 --out models/material.onnx
@@ -106,5 +109,5 @@ ablations: setup-train data/pairs-chair/split.json  ## measure what the simplifi
 	$(PY) -m training.ablations material --run runs/material
 	$(PY) -m training.ablations translation --data data/pairs-chair --steps 300
 
-models: models-pose models-labeller models-material models-translation-chair models-translation-table models-translation-bed models-segmentation-chair models-segmentation-table models-segmentation-bed  ## retrain every model
+models: models-pose models-labeller models-object-mask models-material models-translation-chair models-translation-table models-translation-bed models-segmentation-chair models-segmentation-table models-segmentation-bed  ## retrain every model
 	$(PY) -m training.cards models

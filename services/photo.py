@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 from PIL import Image, ImageCms, ImageFile, ImageOps, UnidentifiedImageError
 
+from services.object_mask import Objectness, separate_learned
 from services.segment import separate_background, separate_centred
 from tmt.errors import InputError
 from tmt.vision.crop import CropBox, crop_resize, object_box
@@ -34,6 +35,9 @@ MAX_OBJECT_SHARE = 0.97  # a mask over this share is the whole picture, not an o
 # The framed-object fallback's mask must look like an object inside the frame, not the frame itself.
 CENTRED_MIN_SHARE = 0.05
 CENTRED_MAX_SHARE = 0.9
+# The colour separation is kept where the learned mask agrees with it (its edges are pixel-exact);
+# below this IoU between the two the photo is a room, not a backdrop, and the learned mask wins.
+AGREEMENT_IOU = 0.8
 CUTOUT_FILL = 255  # the cut-out object is composited over white, as the training cut-outs are
 
 ACCEPTED = "a JPEG, PNG or WebP image"
@@ -280,8 +284,11 @@ def _check_area(photo: Photo, mask: np.ndarray) -> np.ndarray:
     return mask
 
 
-def separate_object(photo: Photo) -> np.ndarray:
+def separate_object(photo: Photo, objectness: Objectness | None = None) -> np.ndarray:
     """The object's mask: the alpha cut-out where there is one, else separated from the background.
+
+    objectness : the learned object mask (``services.object_mask.objectness``); without it only the
+    colour separation runs.
 
     Returns (h, w) bool. Raises ``InputError(photo.source, "photo_no_object", ...)`` when the
     mask covers under 1 % or over 97 % of the picture.
@@ -293,15 +300,27 @@ def separate_object(photo: Photo) -> np.ndarray:
         # Nearly opaque (say, transparent rounded corners): not a cut-out, separate it as a photo.
         weight = photo.alpha[..., None].astype(np.float32) / 255.0
         rgb = (photo.rgb * weight + CUTOUT_FILL * (1.0 - weight) + 0.5).astype(np.uint8)
-        return _separate_photo(photo, rgb)
-    return _separate_photo(photo, photo.rgb)
+        return _separate_photo(photo, rgb, objectness)
+    return _separate_photo(photo, photo.rgb, objectness)
 
 
-def _separate_photo(photo: Photo, rgb: np.ndarray) -> np.ndarray:
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    return float((a & b).sum() / max((a | b).sum(), 1))
+
+
+def _separate_photo(photo: Photo, rgb: np.ndarray, objectness: Objectness | None) -> np.ndarray:
     """Background separation, then, where the border was not background (the object fills the
-    frame or stands in a busy room), the framed-object fallback before refusing."""
+    frame or stands in a busy room), the learned mask or the framed-object fallback before refusing."""
     mask = separate_background(rgb)
-    if MIN_OBJECT_SHARE <= float(mask.mean()) <= MAX_OBJECT_SHARE:
+    plausible = MIN_OBJECT_SHARE <= float(mask.mean()) <= MAX_OBJECT_SHARE
+    if objectness is not None:
+        probability = objectness(rgb)
+        if plausible and _iou(mask, probability > 0.5) >= AGREEMENT_IOU:
+            return mask
+        learned = separate_learned(rgb, probability)
+        if MIN_OBJECT_SHARE <= float(learned.mean()) <= MAX_OBJECT_SHARE:
+            return learned
+    if plausible:
         return mask
     centred = separate_centred(rgb)
     if centred is not None and CENTRED_MIN_SHARE <= float(centred.mean()) <= CENTRED_MAX_SHARE:

@@ -20,6 +20,7 @@ from services.assign import PartAssignment, RegionPrediction, assign_parts
 from services.colour_check import part_colour_errors, render_from_photo_view
 from services.models import OnnxModel, load_model
 from services.oversegment import material_regions, superpixels
+from services.object_mask import OBJECT_MASK, Objectness, objectness
 from services.photo import PreparedPhoto, load_photo, prepare_photo, separate_object
 from services.photo_alignment import align_parts
 from services.pose import PoseEstimate, estimate_pose
@@ -65,6 +66,7 @@ MODEL_NAMES = tuple(
             EXEMPLAR_PREDICTOR,
             PROJECTION_PREDICTOR,
             PART_LABELLER,
+            OBJECT_MASK,
             *(f"translation_{c}" for c in CATEGORIES),
         )
     )
@@ -245,7 +247,7 @@ class TransferPipeline:
         shape_obj = self._read_shape(shape, shape_name, options)
         done("load")
 
-        prepared = prepare_photo(photo_obj, separate_object(photo_obj), FRAME)
+        prepared = prepare_photo(photo_obj, separate_object(photo_obj, self.objectness), FRAME)
         done("segment")
 
         pose = estimate_pose(self.pose, prepared.rgb, prepared.mask)
@@ -263,6 +265,10 @@ class TransferPipeline:
         assignments, regions = self._predict(shape_obj, prepared, projection, translation, options.top_k)
         done("predict")
         return Inference(shape_obj, prepared, pose, camera, projection, translation, regions, assignments)
+
+    @property
+    def objectness(self) -> Objectness:
+        return objectness(self.model(MATERIAL_BACKBONE), self.model(OBJECT_MASK))
 
     @property
     def labeller(self) -> PartLabeller:

@@ -160,7 +160,13 @@ def _grabcut(rgb: np.ndarray, rough: np.ndarray, sure: np.ndarray, background: n
     seeds = np.where(rough, cv2.GC_PR_FGD, cv2.GC_PR_BGD).astype(np.uint8)
     seeds[sure] = cv2.GC_FGD
     seeds[background] = cv2.GC_BGD
+    return grabcut_seeded(rgb, seeds)
+
+
+def grabcut_seeded(rgb: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+    """GrabCut from a (h, w) uint8 map of cv2.GC_* seeds -> (h, w) bool object mask."""
     bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+    seeds = seeds.copy()
     # GrabCut seeds its colour models with k-means on OpenCV's global RNG: fix it, so the same photo
     # always gives the same mask (and the same transfer).
     cv2.setRNGSeed(0)
@@ -168,8 +174,8 @@ def _grabcut(rgb: np.ndarray, rough: np.ndarray, sure: np.ndarray, background: n
         cv2.grabCut(
             cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), seeds, None, bgd, fgd, GRABCUT_ITERS, cv2.GC_INIT_WITH_MASK
         )
-    except cv2.error:  # GrabCut needs samples of both kinds; the rough mask is the best there is
-        return rough
+    except cv2.error:  # GrabCut needs samples of both kinds; the seeds' object is the best there is
+        return (seeds == cv2.GC_FGD) | (seeds == cv2.GC_PR_FGD)
     return (seeds == cv2.GC_FGD) | (seeds == cv2.GC_PR_FGD)
 
 

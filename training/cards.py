@@ -11,6 +11,7 @@ RETRAIN = {
     "pose": "make models-pose (python -m training.pose.on_backbone)",
     "material": "make models-material",
     "part_labeller": "make models-labeller (python -m training.labeller)",
+    "object_mask": "make models-object-mask (python -m training.object_mask)",
     "material_backbone": "make models-material (exported, not trained: ImageNet weights from PyPI)",
     "translation_chair": "make models-translation-chair",
     "translation_table": "make models-translation-table",
@@ -54,6 +55,14 @@ WHAT = {
         "`tmt.shapes.labelling.features`); an MLP gives each part a label of each category's vocabulary, a second "
         "MLP reads the shape's numbers with its parts' mean and maximum and gives the category. Trained on the "
         "generator's shapes, which carry true labels."
+    ),
+    "object_mask": (
+        "Which pixels of a photo are the piece of furniture (issue 13): a small feature-pyramid decoder over "
+        "`material_backbone`'s four maps of the whole photo, letterboxed into the 224 px square on grey bars, with "
+        "the picture's pooled deep features added everywhere so each cell knows the subject; it gives object logits "
+        "on the 56 x 56 stride-4 grid. The service (`services.object_mask`) keeps the colour separation where the "
+        "two agree (IoU >= 0.8; its edges are pixel-exact) and otherwise keeps the cells above 0.5 as object and "
+        "lets GrabCut decide the band from 0.1 to 0.5 at the photo's working size (edges, thin legs)."
     ),
     "translation": (
         "Image translation for one category (paper section 4.1, CoCosNet-style): domain adaptors for the one-hot "
@@ -119,6 +128,18 @@ SIMPLIFICATIONS = {
             "times as wide is a sofa; tables lower, longer; beds a little), 5 % turned by quarter turns."
         ),
         "Labels are PartNet leaves the generator uses; what matters downstream is the material group they fall in.",
+    ],
+    "object_mask": [
+        (
+            "Learnt from composites only: the generator's renders cut out by their true masks and set into drawn "
+            "rooms (library textures on a perspective floor, rugs, walls with windows, pictures and curtains, other "
+            "renders behind, occluders in front, contact and cast shadows), out-of-focus clutter or studio sweeps, "
+            "then the material network's camera degradations (`training.object_mask.composites`). No real photo "
+            "with a true mask is used in training; the hand-drawn boxes of `tests/data/real/object_boxes.json` "
+            "check it on real rooms."
+        ),
+        "The grid is 56 cells across; GrabCut on the photo's colours gives back edges and thin legs, and misses "
+        "legs whose colour is the floor's.",
     ],
     "translation": [
         (

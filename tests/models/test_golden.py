@@ -104,3 +104,12 @@ def test_part_labeller_golden():
     assert int(out["category"][0].argmax()) == sidecar["golden"]["expected_category"]
     assert set(sidecar["classes"]) == {"chair", "table", "bed"}
     assert x.shape[1] == sidecar["input_size"]
+
+
+def test_object_mask_golden():
+    """The object-mask head's logits for one held-out composite's backbone maps, as torch gave them at export."""
+    model, sidecar, x, expected = _golden("object_mask")
+    out = model.run(**{name: x[name] for name in x.files})
+    np.testing.assert_allclose(out["logits"], expected["logits"], atol=1e-4, rtol=1e-4)
+    assert round(float((out["logits"] > 0).mean()), 4) == sidecar["golden"]["object_share"]
+    assert out["logits"].shape[-2:] == (56, 56)

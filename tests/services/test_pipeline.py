@@ -98,7 +98,7 @@ def test_sample_transfer_is_valid_and_complete(pipeline, tmp_path, library):
     assert set(r["timings_ms"]) >= {"load", "segment", "pose", "projection", "translation", "predict", "export"}
     models_dir = pipeline.pose.path.parent
     assert set(r["models"]) == {
-        "pose", "material_backbone", "material", "part_labeller", "translation_chair", "translation_table",
+        "pose", "material_backbone", "material", "part_labeller", "object_mask", "translation_chair", "translation_table",
         "translation_bed",
     }
     for name, digest in r["models"].items():

@@ -54,8 +54,11 @@ def test_published_and_compressed_sofa_give_the_same_parts_and_materials(pipelin
     draco = tmp_path / "GlamVelvetSofa_draco.glb"
     subprocess.run([str(REPO / "node_modules" / ".bin" / "gltf-transform"), "draco", str(published), str(draco)],
                    check=True, capture_output=True, timeout=120)
-    a = _transfer(pipeline, tmp_path, "velvet_sofa_pink_product.jpg", published)
-    b = _transfer(pipeline, tmp_path, "velvet_sofa_pink_product.jpg", draco)
+    # The customer's photo of the pink sofa in a room (the learned object mask cuts it out whole). The
+    # studio product photo of the same sofa comes back plastic: the material network reads its smooth
+    # velvet as matte plastic (0.85), issue 13's open point.
+    a = _transfer(pipeline, tmp_path, "velvet_sofa_pink_customer.jpg", published)
+    b = _transfer(pipeline, tmp_path, "velvet_sofa_pink_customer.jpg", draco)
     assert [p["name"] for p in a["parts"]] == [p["name"] for p in b["parts"]]
     assert [p["label"] for p in a["parts"]] == [p["label"] for p in b["parts"]]
     assert a["category_source"] == "file"  # "GlamVelvetSofa" names a chair

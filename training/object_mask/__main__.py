@@ -1,0 +1,3 @@
+from training.object_mask.train import main
+
+raise SystemExit(main())
