@@ -69,6 +69,9 @@ def load_model(name: str, models_dir: str | Path | None = None, threads: int | N
     # One job per worker process: a few intra-op threads, no inter-op pool.
     options.intra_op_num_threads = threads or int(os.environ.get("TMT_ORT_THREADS", "2"))
     options.inter_op_num_threads = 1
+    # No spin-waiting after a run: on two cores the spinning pool of one model steals a core from the
+    # stages that follow it (the object mask's backbone run made pose and projection 20-30 ms slower).
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     try:
         session = ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
     except Exception as err:  # noqa: BLE001 - onnxruntime raises its own, unexported types for bad graphs
