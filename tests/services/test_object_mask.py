@@ -36,13 +36,13 @@ def _box_iou(mask: np.ndarray, box) -> float:
         return 0.0
     a = (xs.min(), ys.min(), xs.max() + 1, ys.max() + 1)
     inter = max(0, min(a[2], box[2]) - max(a[0], box[0])) * max(0, min(a[3], box[3]) - max(a[1], box[1]))
-    area = lambda b: (b[2] - b[0]) * (b[3] - b[1])  # noqa: E731
+    area = lambda b: (b[2] - b[0]) * (b[3] - b[1])
     return inter / (area(a) + area(box) - inter)
 
 
 def _main_share(mask: np.ndarray) -> float:
     """The largest connected piece's share of the mask: 1 for one object, low for fragments."""
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    count, _, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
     return float(stats[1:, cv2.CC_STAT_AREA].max() / max(mask.sum(), 1)) if count > 1 else 0.0
 
 
@@ -96,7 +96,7 @@ def test_drawn_rooms_and_backdrops(views, library, object_probability):
         crop = (slice(ys.min(), ys.max() + 1), slice(xs.min(), xs.max() + 1))
         cutout = Cutout(image[..., :3][crop], mask[crop].astype(np.float32))
         for _ in range(2):
-            rgb, alpha, drawn = make_composite(rng, lambda r: cutout, textures)
+            rgb, alpha, drawn = make_composite(rng, lambda r, c=cutout: c, textures)
             true = alpha > 0.5
             found = separate_object(load_photo(_encode(rgb), name="composite.png"), object_probability)
             iou = float((found & true).sum() / max((found | true).sum(), 1))

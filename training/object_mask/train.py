@@ -25,7 +25,15 @@ from services.models import load_model
 from services.object_mask import letterbox, separate_learned, unletterbox
 from tmt.materials.library import load_library
 from tmt.vision.regions import backbone_input
-from training.common import OPSET, check_onnx, golden_paths, onnx_session, seed_everything, sidecar_path, write_json
+from training.common import (
+    OPSET,
+    check_onnx,
+    golden_paths,
+    onnx_session,
+    seed_everything,
+    sidecar_path,
+    write_json,
+)
 from training.object_mask.composites import Textures, load_cutout, make_composite, render_paths
 from training.object_mask.model import INPUT_NAMES, OUTPUT_NAMES, MaskDecoder
 
@@ -43,7 +51,7 @@ def _target(alpha: np.ndarray, box) -> np.ndarray:
 
 def build_chunk(path: Path, seed: int, count: int, paths, textures, backbone, keep_images: bool) -> None:
     rng = np.random.default_rng(seed)
-    cut = lambda r: load_cutout(*paths[int(r.integers(len(paths)))])  # noqa: E731
+    cut = lambda r: load_cutout(*paths[int(r.integers(len(paths)))])
     maps = {n: [] for n in INPUT_NAMES}
     targets, images, alphas = [], [], []
     for _ in range(count):
