@@ -89,12 +89,14 @@ class PreparedPhoto:
 
     rgb : (size, size, 3) uint8; mask : (size, size) bool; box : the crop in source pixels;
     full_mask : (h, w) bool, the object mask at the photo's resolution.
+    mask_source : how the mask was found (``separate_object_with_source``).
     """
 
     rgb: np.ndarray
     mask: np.ndarray
     box: CropBox
     full_mask: np.ndarray
+    mask_source: str = "given"
 
 
 def _sniff(data: bytes) -> str | None:
@@ -293,10 +295,17 @@ def separate_object(photo: Photo, objectness: Objectness | None = None) -> np.nd
     Returns (h, w) bool. Raises ``InputError(photo.source, "photo_no_object", ...)`` when the
     mask covers under 1 % or over 97 % of the picture.
     """
+    return separate_object_with_source(photo, objectness)[0]
+
+
+def separate_object_with_source(photo: Photo, objectness: Objectness | None = None) -> tuple[np.ndarray, str]:
+    """``separate_object``'s mask and how it was found: ``alpha`` (the file's cut-out), ``colour`` (the
+    colour separation, kept where the learned mask agrees), ``learned`` (the object mask network) or
+    ``centred`` (GrabCut from a rectangle inside the frame)."""
     if photo.alpha is not None:
         cutout = photo.alpha > 127
         if cutout.mean() <= MAX_OBJECT_SHARE:
-            return _check_area(photo, cutout)
+            return _check_area(photo, cutout), "alpha"
         # Nearly opaque (say, transparent rounded corners): not a cut-out, separate it as a photo.
         weight = photo.alpha[..., None].astype(np.float32) / 255.0
         rgb = (photo.rgb * weight + CUTOUT_FILL * (1.0 - weight) + 0.5).astype(np.uint8)
@@ -308,7 +317,7 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
     return float((a & b).sum() / max((a | b).sum(), 1))
 
 
-def _separate_photo(photo: Photo, rgb: np.ndarray, objectness: Objectness | None) -> np.ndarray:
+def _separate_photo(photo: Photo, rgb: np.ndarray, objectness: Objectness | None) -> tuple[np.ndarray, str]:
     """Background separation, then, where the border was not background (the object fills the
     frame or stands in a busy room), the learned mask or the framed-object fallback before refusing."""
     mask = separate_background(rgb)
@@ -316,19 +325,19 @@ def _separate_photo(photo: Photo, rgb: np.ndarray, objectness: Objectness | None
     if objectness is not None:
         probability = objectness(rgb)
         if plausible and _iou(mask, probability > 0.5) >= AGREEMENT_IOU:
-            return mask
+            return mask, "colour"
         learned = separate_learned(rgb, probability)
         if MIN_OBJECT_SHARE <= float(learned.mean()) <= MAX_OBJECT_SHARE:
-            return learned
+            return learned, "learned"
     if plausible:
-        return mask
+        return mask, "colour"
     centred = separate_centred(rgb)
     if centred is not None and CENTRED_MIN_SHARE <= float(centred.mean()) <= CENTRED_MAX_SHARE:
-        return centred
-    return _check_area(photo, mask)
+        return centred, "centred"
+    return _check_area(photo, mask), "colour"
 
 
-def prepare_photo(photo: Photo, mask: np.ndarray, size: int) -> PreparedPhoto:
+def prepare_photo(photo: Photo, mask: np.ndarray, size: int, mask_source: str = "given") -> PreparedPhoto:
     """Cut the object out over white and frame it in the object-centred square of ``size`` px.
 
     mask : (h, w) bool, from ``separate_object``.
@@ -345,4 +354,4 @@ def prepare_photo(photo: Photo, mask: np.ndarray, size: int) -> PreparedPhoto:
     # Outside the photo is background too, so the square is padded with the same white.
     rgb = crop_resize(cutout, box, size, fill=CUTOUT_FILL)
     crop_mask = crop_resize(mask.astype(np.uint8), box, size, nearest=True).astype(bool)
-    return PreparedPhoto(rgb=rgb, mask=crop_mask, box=box, full_mask=mask)
+    return PreparedPhoto(rgb=rgb, mask=crop_mask, box=box, full_mask=mask, mask_source=mask_source)

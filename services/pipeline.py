@@ -21,7 +21,7 @@ from services.colour_check import part_colour_errors, render_from_photo_view
 from services.models import OnnxModel, load_model
 from services.oversegment import material_regions, superpixels
 from services.object_mask import OBJECT_MASK, Objectness, objectness
-from services.photo import PreparedPhoto, load_photo, prepare_photo, separate_object
+from services.photo import PreparedPhoto, load_photo, prepare_photo, separate_object_with_source
 from services.photo_alignment import align_parts
 from services.pose import PoseEstimate, estimate_pose
 from services.predict import predict_regions
@@ -225,6 +225,7 @@ class TransferPipeline:
         done("previews")
 
         report = self._report(shape_obj, inference.pose, camera, assignments, colour_errors, timings)
+        report["photo_mask_source"] = inference.prepared.mask_source
         return TransferResult(glb=glb, report=report, previews=previews)
 
     def infer(
@@ -247,7 +248,8 @@ class TransferPipeline:
         shape_obj = self._read_shape(shape, shape_name, options)
         done("load")
 
-        prepared = prepare_photo(photo_obj, separate_object(photo_obj, self.objectness), FRAME)
+        mask, mask_source = separate_object_with_source(photo_obj, self.objectness)
+        prepared = prepare_photo(photo_obj, mask, FRAME, mask_source)
         done("segment")
 
         pose = estimate_pose(self.pose, prepared.rgb, prepared.mask)

@@ -94,6 +94,9 @@ def _background_distance(lab: np.ndarray, border: np.ndarray) -> tuple[np.ndarra
     samples = lab[border]  # (n, 3)
     k = min(MODES, len(samples))
     criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.5)
+    # k-means++ draws its first centres from OpenCV's global RNG: seed it, or the mask depends on what ran
+    # before (the same photo gave a different mask after another photo's GrabCut).
+    cv2.setRNGSeed(0)
     _, labels, centres = cv2.kmeans(samples, k, None, criteria, 2, cv2.KMEANS_PP_CENTERS)
     labels = labels.ravel()
     share = np.bincount(labels, minlength=k) / len(labels)

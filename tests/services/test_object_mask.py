@@ -18,7 +18,7 @@ from PIL import Image
 
 from services.models import MODELS_DIR, load_model
 from services.object_mask import letterbox, objectness, unletterbox
-from services.photo import load_photo, separate_object
+from services.photo import load_photo, separate_object, separate_object_with_source
 from services.segment import separate_background
 
 REAL = Path(__file__).resolve().parents[1] / "data" / "real"
@@ -46,6 +46,15 @@ def _main_share(mask: np.ndarray) -> float:
     return float(stats[1:, cv2.CC_STAT_AREA].max() / max(mask.sum(), 1)) if count > 1 else 0.0
 
 
+def test_product_shots_keep_the_colour_mask(object_probability):
+    """On a studio backdrop the learned mask agrees with the colour separation, whose edges are kept."""
+    for name in ("wayfair_slipper_chair_orange.jpg", "wayfair_slipper_chair_teal.jpg"):
+        photo = load_photo(REAL / "photos" / name)
+        mask, source = separate_object_with_source(photo, object_probability)
+        assert source == "colour", name
+        assert np.array_equal(mask, separate_object(photo))
+
+
 def test_letterbox_round_trip():
     rgb = np.zeros((60, 200, 3), np.uint8)
     rgb[10:50, 20:180] = 200
@@ -62,14 +71,15 @@ def test_sofas_in_rooms_come_out_whole(object_probability):
     learned, colour = {}, {}
     for name, box in BOXES.items():
         photo = load_photo(REAL / name)
-        mask = separate_object(photo, object_probability)
+        mask, source = separate_object_with_source(photo, object_probability)
+        assert source == "learned", name  # rooms: the two masks disagree and the learned one is used
         learned[name] = (_box_iou(mask, box), _main_share(mask))
         colour[name] = (_box_iou(separate_background(photo.rgb), box),)
     print("box IoU, main piece share (learned):", {Path(k).stem: tuple(round(v, 2) for v in s) for k, s in learned.items()})
     print("box IoU (colour separation):", {Path(k).stem: round(s[0], 2) for k, s in colour.items()})
     box_ious = [s[0] for s in learned.values()]
     # Measured (session 11, models/object_mask.onnx): box IoU mean 0.69 (0.38-0.80, the lowest where a coffee
-    # table stands in front of a grey sofa), main piece 0.97-1.0; the colour separation alone 0.26.
+    # table stands in front of a grey sofa), main piece 0.97-1.0; the colour separation alone 0.29.
     assert float(np.mean(box_ious)) >= 0.62, learned
     assert min(box_ious) >= 0.3, learned
     assert float(np.mean([s[1] for s in learned.values()])) >= 0.9, learned

@@ -83,6 +83,7 @@ def test_sample_transfer_is_valid_and_complete(pipeline, tmp_path, library):
 
     r = result.report
     assert r["category"] == "chair" and r["category_source"] == "file"
+    assert r["photo_mask_source"] == "colour"  # a product shot: the colour separation's exact mask is kept
     assert {"azimuth_deg", "elevation_deg", "distance", "fov_deg"} <= r["camera"].keys()
     for part in r["parts"]:
         assert REPORT_PART_KEYS <= part.keys()
