@@ -20,7 +20,14 @@ import cv2
 import numpy as np
 
 from services.models import OnnxModel
-from services.segment import _fill_holes, _full_size, _keep_main_components, _working_copy, grabcut_seeded
+from services.segment import (
+    HOLE_SHARE,
+    _fill_holes,
+    _full_size,
+    _keep_main_components,
+    _working_copy,
+    grabcut_seeded,
+)
 from tmt.vision.regions import BACKBONE_SIZE, backbone_input
 
 OBJECT_MASK = "object_mask"
@@ -29,7 +36,6 @@ PAD_VALUE = 127  # the letterbox's bars: mid grey, as in training
 # between them probable background, then probable object up to 0.5, object above.
 UNSURE_BELOW = 0.1
 UNSURE_MIDDLE = 0.3
-HOLE_SHARE = 0.0005  # as in services.segment
 
 Objectness = Callable[[np.ndarray], np.ndarray]
 
@@ -76,12 +82,13 @@ def separate_learned(rgb: np.ndarray, probability: np.ndarray) -> np.ndarray:
     pixels, cut holes in sofas whose colour is the wall's. Only the band it is unsure of (0.1 to 0.5)
     is left to GrabCut, which gives back edges and thin legs the 56-cell grid blurs away.
 
-    rgb : (h, w, 3) uint8; probability : (h, w) float32 -> (h, w) bool.
+    rgb : (h, w, 3) uint8; probability : float32 over the photo, at its size or the working copy's
+    -> (h, w) bool.
     """
     h, w = rgb.shape[:2]
     small = _working_copy(rgb)
     sh, sw = small.shape[:2]
-    p = cv2.resize(probability, (sw, sh), interpolation=cv2.INTER_AREA) if (sh, sw) != (h, w) else probability
+    p = probability if probability.shape == (sh, sw) else cv2.resize(probability, (sw, sh), interpolation=cv2.INTER_AREA)
     if not (p > 0.5).any():
         return np.zeros((h, w), bool)
     seeds = np.full((sh, sw), cv2.GC_BGD, np.uint8)

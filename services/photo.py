@@ -21,7 +21,7 @@ import numpy as np
 from PIL import Image, ImageCms, ImageFile, ImageOps, UnidentifiedImageError
 
 from services.object_mask import Objectness, separate_learned
-from services.segment import separate_background, separate_centred
+from services.segment import _working_copy, separate_background, separate_centred
 from tmt.errors import InputError
 from tmt.vision.crop import CropBox, crop_resize, object_box
 
@@ -313,6 +313,12 @@ def separate_object_with_source(photo: Photo, objectness: Objectness | None = No
     return _separate_photo(photo, photo.rgb, objectness)
 
 
+def _shrunk(mask: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    if mask.shape == shape:
+        return mask
+    return cv2.resize(mask.astype(np.uint8), (shape[1], shape[0]), interpolation=cv2.INTER_NEAREST).astype(bool)
+
+
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
     return float((a & b).sum() / max((a | b).sum(), 1))
 
@@ -323,8 +329,9 @@ def _separate_photo(photo: Photo, rgb: np.ndarray, objectness: Objectness | None
     mask = separate_background(rgb)
     plausible = MIN_OBJECT_SHARE <= float(mask.mean()) <= MAX_OBJECT_SHARE
     if objectness is not None:
-        probability = objectness(rgb)
-        if plausible and _iou(mask, probability > 0.5) >= AGREEMENT_IOU:
+        # At the separation's working size: the network's grid is 56 cells across, the full photo adds only resizing.
+        probability = objectness(_working_copy(rgb))
+        if plausible and _iou(_shrunk(mask, probability.shape), probability > 0.5) >= AGREEMENT_IOU:
             return mask, "colour"
         learned = separate_learned(rgb, probability)
         if MIN_OBJECT_SHARE <= float(learned.mean()) <= MAX_OBJECT_SHARE:

@@ -19,8 +19,8 @@ from export.textured import PartMaterials, textured_glb
 from services.assign import PartAssignment, RegionPrediction, assign_parts
 from services.colour_check import part_colour_errors, render_from_photo_view
 from services.models import OnnxModel, load_model
-from services.oversegment import material_regions, superpixels
 from services.object_mask import OBJECT_MASK, Objectness, objectness
+from services.oversegment import material_regions, superpixels
 from services.photo import PreparedPhoto, load_photo, prepare_photo, separate_object_with_source
 from services.photo_alignment import align_parts
 from services.pose import PoseEstimate, estimate_pose

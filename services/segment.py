@@ -177,8 +177,8 @@ def grabcut_seeded(rgb: np.ndarray, seeds: np.ndarray) -> np.ndarray:
         cv2.grabCut(
             cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), seeds, None, bgd, fgd, GRABCUT_ITERS, cv2.GC_INIT_WITH_MASK
         )
-    except cv2.error:  # GrabCut needs samples of both kinds; the seeds' object is the best there is
-        return (seeds == cv2.GC_FGD) | (seeds == cv2.GC_PR_FGD)
+    except cv2.error:  # GrabCut needs samples of both kinds; the seeds as they are are the best there is
+        pass
     return (seeds == cv2.GC_FGD) | (seeds == cv2.GC_PR_FGD)
 
 
