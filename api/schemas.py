@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from datetime import UTC, datetime
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, HttpUrl
 
@@ -17,6 +18,9 @@ class TransferCreate(BaseModel):
 
     category: str | None = Field(
         None, description=f"one of {', '.join(CATEGORIES)}; default: from the labels"
+    )
+    up_axis: Literal["auto", "y", "z"] = Field(
+        "auto", description="the shape's up axis: y (glTF's), z (many CAD exports), or auto (from the part names)"
     )
     seed: int = Field(0, ge=0, le=2**31 - 1)
     previews: bool = True

@@ -39,6 +39,7 @@ def run_transfer(
     category: str | None = None,
     seed: int = 0,
     models: Path | None = None,
+    up_axis: str = "auto",
 ) -> int:
     """Run one transfer and write its files; bad input raises InputError (exit 2 in the CLI)."""
     from services.pipeline import TransferOptions, TransferPipeline
@@ -48,7 +49,7 @@ def run_transfer(
 
     pipeline = TransferPipeline(models_dir=models)
     try:
-        options = TransferOptions(category=category, seed=seed, previews=previews is not None)
+        options = TransferOptions(category=category, up_axis=up_axis, seed=seed, previews=previews is not None)
         result = pipeline.run(photo, shape, options, photo_name=str(photo), shape_name=str(shape), progress=progress)
     finally:
         pipeline.close()
@@ -68,7 +69,7 @@ def run_transfer(
 def _transfer(args: argparse.Namespace) -> int:
     return run_transfer(
         args.photo, args.shape, args.out, report=args.report, previews=args.previews,
-        category=args.category, seed=args.seed, models=args.models,
+        category=args.category, seed=args.seed, models=args.models, up_axis=args.up_axis,
     )
 
 
@@ -80,6 +81,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--report", type=Path, default=None, help="report JSON")
     p.add_argument("--previews", type=Path, default=None, help="directory for preview PNGs")
     p.add_argument("--category", choices=CATEGORIES, default=None, help="default: inferred from the labels")
+    p.add_argument(
+        "--up-axis", choices=("auto", "y", "z"), default="auto",
+        help="the shape's up axis (default: glTF's +y unless the part names show +z)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--models", type=Path, default=None, help="model directory (default: models/)")
     p.set_defaults(func=_transfer)

@@ -76,6 +76,7 @@ MODEL_NAMES = tuple(
 @dataclass
 class TransferOptions:
     category: str | None = None
+    up_axis: str = "auto"  # "y", "z", or "auto": told from the part names (tmt.shapes.up_axis)
     seed: int = 0
     previews: bool = True
     preview_size: int = 256
@@ -278,7 +279,10 @@ class TransferPipeline:
         return PartLabeller(model.sidecar["classes"], lambda rows: model.run(**{LABELLER_INPUT: rows}))
 
     def _read_shape(self, shape, shape_name, options: TransferOptions) -> Shape:
-        read = partial(read_glb, category=options.category, max_faces=options.max_faces, labeller=self.labeller)
+        read = partial(
+            read_glb, category=options.category, max_faces=options.max_faces, labeller=self.labeller,
+            up_axis=options.up_axis,
+        )
         if isinstance(shape, bytes):
             import tempfile
 
@@ -322,6 +326,7 @@ class TransferPipeline:
         return {
             "category": shape.category,
             "category_source": shape.category_source,
+            "up_source": shape.up_source,
             # CIEDE2000 between the result from the photo's view and the photo, over the parts in view
             "colour_error_mean": round(float(np.mean(in_view)), 2) if in_view else None,
             "camera": {

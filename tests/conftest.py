@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import struct
 import subprocess
 from pathlib import Path
 
@@ -22,6 +23,16 @@ def validate_gltf(path: Path) -> dict:
     if not proc.stdout.strip():
         raise AssertionError(f"glTF-Validator produced no report: {proc.stderr}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def default_materials(glb: bytes) -> dict[str, str]:
+    """Each mesh node's name -> the name of its first primitive's default material."""
+    doc = json.loads(glb[20 : 20 + struct.unpack_from("<I", glb, 12)[0]])
+    return {
+        n["name"]: doc["materials"][doc["meshes"][n["mesh"]]["primitives"][0]["material"]]["name"]
+        for n in doc["nodes"]
+        if "mesh" in n
+    }
 
 
 @pytest.fixture(scope="session")

@@ -138,8 +138,10 @@ SIMPLIFICATIONS = {
             "with a true mask is used in training; the hand-drawn boxes of `tests/data/real/object_boxes.json` "
             "check it on real rooms."
         ),
-        "The grid is 56 cells across; GrabCut on the photo's colours gives back edges and thin legs, and misses "
-        "legs whose colour is the floor's.",
+        (
+            "The grid is 56 cells across; GrabCut on the photo's colours gives back edges and thin legs, and "
+            "misses legs whose colour is the floor's."
+        ),
     ],
     "translation": [
         (

@@ -50,6 +50,7 @@ def _pipeline_options(job: Job):
     o = job.options
     return TransferOptions(
         category=o.get("category"),
+        up_axis=str(o.get("up_axis", "auto")),
         seed=int(o.get("seed", 0)),
         previews=bool(o.get("previews", True)),
         preview_size=int(o.get("preview_size", 256)),

@@ -22,6 +22,7 @@ from api.queue import TRANSFER_TASK
 from api.schemas import ErrorBody, TransferCreate, TransferPublic, TransfersPublic
 from api.uploads import check_filename, check_photo, check_shape
 from api.webhook import CallbackURLError, check_callback_url
+from export.variants import UnknownVariant, select_variants
 
 log = logging.getLogger("tmt.api")
 router = APIRouter(prefix="/transfer", tags=["transfer"])
@@ -297,9 +298,30 @@ def _artifact(store, storage, job_id: str, tenant: str, name: str, media_type: s
     response_class=Response,
     responses={**ERRORS, 200: {"content": {"model/gltf-binary": {}}, "description": "the textured GLB"}},
 )
-def get_result(job_id: str, tenant: TenantDep, store: StoreDep, storage: StorageDep) -> Response:
-    """The result: the shape with PBR materials, as a binary glTF."""
-    return _artifact(store, storage, job_id, tenant.name, "result.glb", "model/gltf-binary")
+def get_result(
+    job_id: str,
+    tenant: TenantDep,
+    store: StoreDep,
+    storage: StorageDep,
+    variant: Annotated[
+        list[str],
+        Query(
+            description="KHR_materials_variants names to make the default materials, applied in order (the "
+            "web page sends the user's choices: '<part>: <material name>')",
+        ),
+    ] = [],  # noqa: B006 - FastAPI copies a Query default per request
+) -> Response:
+    """The result: the shape with PBR materials, as a binary glTF (with ``variant``, the choices baked in)."""
+    response = _artifact(store, storage, job_id, tenant.name, "result.glb", "model/gltf-binary")
+    if not variant:
+        return response
+    try:
+        data = select_variants(response.body, variant)
+    except UnknownVariant as err:
+        raise ApiError(422, "unknown_variant", str(err), "variant") from None
+    except ValueError as err:
+        raise ApiError(422, "too_many_variants", str(err), "variant") from None
+    return Response(data, media_type="model/gltf-binary", headers={"Cache-Control": "private, max-age=3600"})
 
 
 @router.get(

@@ -137,7 +137,21 @@ function figure(src, caption) {
 // export/textured.py). <model-viewer> leaves the parts a variant does not map as they are, so selecting one part's
 // variant after another keeps both choices. model-viewer 4.x has no public call that sets one primitive's
 // material, which is why the choices are variants in the file.
-const choice = { parts: [], queue: Promise.resolve() };
+const choice = { parts: [], queue: Promise.resolve(), result: null, original: null, download: Promise.resolve() };
+
+// The download carries the choices as the file's default materials, for tools that ignore variants: the
+// server applies each changed part's variant (GET result.glb?variant=...). Refreshed after every change.
+function refreshDownload() {
+  const picks = choice.parts.filter((p) => p.current !== 0).map((p) => `${p.name}: ${p.ranked[p.current].material_name}`);
+  const link = $("download-glb");
+  link.dataset.choices = String(picks.length);
+  choice.download = choice.download.then(async () => {
+    if (!picks.length) { link.href = choice.original; return; }
+    const query = new URLSearchParams(picks.map((v) => ["variant", v]));
+    try { link.href = await blobOf(`${choice.result}?${query}`); } catch (err) { showError(err.message); }
+  }).then(() => { link.dataset.ready = link.dataset.choices; });
+  return choice.download;
+}
 
 function viewerReady() {
   const viewer = $("viewer");
@@ -169,6 +183,7 @@ async function chooseMaterial(part, k) {
   part.current = k;
   await applyVariant(name);
   markChosen(part);
+  await refreshDownload();
   document.body.dataset.switched = String(Number(document.body.dataset.switched || 0) + 1);
 }
 
@@ -178,6 +193,7 @@ async function chooseRank(k) {
     if (k < part.ranked.length) part.current = k; // a part ranked fewer materials keeps its choice
     markChosen(part);
   }
+  await refreshDownload();
   document.body.dataset.switched = String(Number(document.body.dataset.switched || 0) + 1);
 }
 
@@ -242,6 +258,8 @@ async function showResult(job) {
   const glb = await blobOf(job.links.result);
   viewer.src = glb;
   $("download-glb").href = glb;
+  choice.result = job.links.result;
+  choice.original = glb;
   const reportUrl = await blobOf(job.links.report);
   $("download-report").href = reportUrl;
   const report = await (await fetch(reportUrl)).json();

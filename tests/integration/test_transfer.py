@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import struct
 
-from tests.conftest import validate_gltf
+from tests.conftest import default_materials, validate_gltf
 from tests.integration.stack import sample_files, wait_job
 
 
@@ -40,6 +40,18 @@ def test_submit_poll_download(stack, tmp_path):
         assert {"material_id", "material_name", "alternatives"} <= rep["parts"][0].keys()
         alternative = rep["parts"][0]["alternatives"][0]
         assert {"material_id", "material_name", "category", "score"} <= alternative.keys()
+        # The user's picks baked in: the part's alternative becomes its default material in the file.
+        part, alt = rep["parts"][0]["name"], rep["parts"][0]["alternatives"][0]["material_name"]
+        baked = c.get(done["links"]["result"], params={"variant": f"{part}: {alt}"})
+        assert baked.status_code == 200, baked.text
+        (tmp_path / "baked.glb").write_bytes(baked.content)
+        report = validate_gltf(tmp_path / "baked.glb")
+        assert report["numErrors"] == 0 and report["numWarnings"] == 0, report["messages"]
+        assert default_materials(baked.content) == {**default_materials(glb.content), part: alt}
+        bad = c.get(done["links"]["result"], params={"variant": "seat: velvet from nowhere"})
+        assert bad.status_code == 422 and bad.json()["error"]["code"] == "unknown_variant"
+        assert "velvet from nowhere" in bad.json()["error"]["message"]
+
         assert set(done["links"]["previews"]) >= {"result", "comparison"}
         sizes = {}
         for name, link in done["links"]["previews"].items():

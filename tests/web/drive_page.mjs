@@ -18,6 +18,7 @@ const context = await chromium.launchPersistentContext(profile, {
     "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
   ],
   viewport: { width: 1200, height: 1600 },
+  acceptDownloads: true,
 });
 const found = { consoleErrors: [], stateSeen: [] };
 try {
@@ -117,6 +118,11 @@ try {
   await page.locator("#viewer").screenshot({ path: join(outDir, "viewer-seat.png") });
   await pick("back_surface", 1);
   found.materials.back = await readBack();
+  // The download now has both choices as its default materials: saved as a user's click saves it.
+  await page.waitForSelector('#download-glb[data-ready="2"]');
+  const [download] = await Promise.all([page.waitForEvent("download"), page.click("#download-glb")]);
+  await download.saveAs(join(outDir, "chosen.glb"));
+  found.downloadName = download.suggestedFilename();
   // All parts at once: back to the best materials.
   await page.selectOption("#variant", "best");
   await page.waitForFunction(() => document.body.dataset.switched === "3");

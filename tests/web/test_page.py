@@ -10,7 +10,7 @@ import subprocess
 import numpy as np
 from PIL import Image
 
-from tests.conftest import REPO
+from tests.conftest import REPO, default_materials, validate_gltf
 
 CHROMIUM = os.environ.get("CHROMIUM", "/usr/bin/chromium")
 
@@ -84,6 +84,12 @@ def _check_material_switch(found: dict, tmp_path) -> None:
     assert m["seat"] == {**chosen, "seat_surface": seat}, m["seat"]
     assert m["back"] == {**chosen, "seat_surface": seat, "back_surface": back}, m["back"]
     assert m["best"] == chosen, m["best"]
+    # The GLB the user downloaded after the two picks opens with them in any tool, and still validates.
+    glb = (tmp_path / "chosen.glb").read_bytes()
+    assert found["downloadName"] == "result.glb"
+    assert default_materials(glb) == m["back"], default_materials(glb)
+    report = validate_gltf(tmp_path / "chosen.glb")
+    assert report["numErrors"] == 0 and report["numWarnings"] == 0, report["messages"]
     assert sorted(found["pressedAfterBest"]) == sorted(f"{p}:{n}" for p, n in chosen.items())
     # And the picture changed where the seat is, then came back.
     before, seat_shot, best_shot = (

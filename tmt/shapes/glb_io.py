@@ -58,6 +58,7 @@ from tmt.shapes import gltf_decode, units
 from tmt.shapes.labelling.labeller import GeometryLabels, PartLabeller
 from tmt.shapes.model import Part, Shape
 from tmt.shapes.primitives import shading_normals
+from tmt.shapes.up_axis import UP_AXES, detect_up
 from tmt.shapes.uv import box_project_uv, has_uv
 
 DEFAULT_MATERIAL = {
@@ -523,6 +524,7 @@ def read_glb(
     category: str | None = None,
     max_faces: int = 500_000,
     labeller: PartLabeller | None = None,
+    up_axis: str = "auto",
 ) -> Shape:
     """Read a part-segmented shape from a GLB file, checking it thoroughly first.
 
@@ -540,13 +542,17 @@ def read_glb(
     Parts keep the file's UVs (TEXCOORD_0) or get box-projected metric UVs. ``Part.transform`` is the
     part's node world matrix (4, 4) float64 (shared by the parts split from one node), so a writer can
     keep the layout. A file in centimetres or millimetres is read in metres, with ``Shape.frame`` the
-    scale that was applied (also in ``Part.transform``).
+    scale that was applied (also in ``Part.transform``). A Z-up file (``up_axis="z"``, or with ``"auto"``
+    parts whose names show +Z to be up: ``tmt.shapes.up_axis``) is read upright, the rotation in
+    ``Shape.frame`` too.
 
     Raises
     ------
     InputError
         with a code listed in this module's docstring.
     """
+    if up_axis not in UP_AXES:  # a caller's mistake, not a bad file
+        raise ValueError(f"up_axis must be one of {UP_AXES}, not {up_axis!r}")
     src = str(path)
     p = Path(path)
     try:
@@ -557,7 +563,7 @@ def read_glb(
         raise InputError(src, "shape_unreadable", f"cannot read the file: {err.strerror or err}") from err
     if not data:
         raise InputError(src, "shape_empty", "the file is empty (0 bytes)")
-    return _guarded(src, lambda: _read(src, p, data, category, max_faces, labeller))
+    return _guarded(src, lambda: _read(src, p, data, category, max_faces, labeller, up_axis))
 
 
 def check_glb(data: bytes, src: str = "shape", *, max_faces: int = 500_000) -> None:
@@ -710,6 +716,7 @@ def _read(
     category: str | None,
     max_faces: int,
     labeller: PartLabeller | None,
+    up_axis: str,
 ) -> Shape:
     d, mesh_nodes = _inspect(src, data, max_faces)
     entries = _entries(d, mesh_nodes)
@@ -737,6 +744,16 @@ def _read(
         if "geometry" not in lazy:
             lazy["geometry"] = labeller.label([e.mesh for e in pieces()])
         return lazy["geometry"]
+
+    up, up_source = detect_up(
+        [e.mesh for e in pieces()], [[*e.names, *([e.hint.rsplit('/', 1)[-1]] if e.hint else [])] for e in pieces()], up_axis
+    )
+    if up is not None:  # a Z-up file: parts are read upright; the frame lets a writer give back its axes
+        for e in entries:
+            e.mesh.apply_transform(up)
+            e.transform = up @ e.transform
+        lazy.clear()  # the pieces and their geometry labels were of the lying shape
+        d.frame = up if d.frame is None else up @ d.frame
 
     cat, cat_source = _pick_category(d, names, hints, category, category_geometry)
     vocab = vocabulary(cat)
@@ -774,4 +791,5 @@ def _read(
         parts=parts,
         frame=d.frame,
         category_source=cat_source,
+        up_source=up_source,
     )

@@ -34,9 +34,11 @@ class Part:
 class Shape:
     """A part-segmented object of one category (``chair``, ``table`` or ``bed``).
 
-    ``frame`` is the (4, 4) float64 matrix that took the input file's coordinates to the parts' metres (a
-    uniform scale, for a file in centimetres or millimetres; None when the file was in metres or the shape
-    was generated): a writer applies its inverse to give back the file's own units.
+    ``frame`` is the (4, 4) float64 matrix that took the input file's coordinates to the parts' metres and
+    Y-up axes (a uniform scale for a file in centimetres or millimetres, a rotation for a Z-up file; None
+    when the file was in metres and Y-up, or the shape was generated): a writer applies its inverse to give
+    back the file's own units and axes. ``up_source`` says how up was told (``tmt.shapes.up_axis``):
+    ``file`` (glTF's +Y kept), ``names`` or ``geometry`` (+Z found to be up).
     ``category_source`` says where a read shape's category came from: ``caller``, ``file`` (labels,
     extras or names) or ``geometry`` (the part labeller).
     """
@@ -47,6 +49,7 @@ class Shape:
     parts: list[Part] = field(default_factory=list)
     frame: np.ndarray | None = field(default=None, compare=False)
     category_source: str = field(default="generated", compare=False)
+    up_source: str = field(default="generated", compare=False)
 
     def face_count(self) -> int:
         return int(sum(len(p.mesh.faces) for p in self.parts))

@@ -67,7 +67,7 @@ class Textures:
 
 def _tile(texture: np.ndarray, h: int, w: int, scale: float) -> np.ndarray:
     """The texture repeated over (h, w) at ``scale`` (its side in output pixels)."""
-    side = max(4, int(round(scale)))
+    side = max(4, round(scale))
     small = cv2.resize(texture, (side, side), interpolation=cv2.INTER_AREA)
     reps = (h // side + 2, w // side + 2, 1)
     return np.tile(small, reps)[:h, :w].astype(np.float32)
@@ -170,7 +170,7 @@ def _paste(image: np.ndarray, cutout: Cutout, x: int, y: int, size: int) -> np.n
     over the whole image (clipped at the borders)."""
     h, w = image.shape[:2]
     scale = size / cutout.rgb.shape[0]
-    ow, oh = max(1, int(round(cutout.rgb.shape[1] * scale))), max(1, int(round(cutout.rgb.shape[0] * scale)))
+    ow, oh = max(1, round(cutout.rgb.shape[1] * scale)), max(1, round(cutout.rgb.shape[0] * scale))
     interp = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
     rgb = cv2.resize(cutout.rgb, (ow, oh), interpolation=interp).astype(np.float32)
     alpha = np.clip(cv2.resize(cutout.alpha, (ow, oh), interpolation=interp), 0, 1)
