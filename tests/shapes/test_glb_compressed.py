@@ -303,3 +303,64 @@ def test_millimetre_vertices_without_uvs(tmp_path):
     assert m.frame is None and np.allclose(mm.frame, np.diag([0.001, 0.001, 0.001, 1]))
     assert np.allclose(mm.parts[0].mesh.vertices, m.parts[0].mesh.vertices, atol=1e-6)
     assert np.allclose(mm.parts[0].mesh.visual.uv, m.parts[0].mesh.visual.uv, atol=1e-5)
+
+
+def _khr_meshopt_box(tmp_path: Path, filt: str = "NONE", ext: str = "KHR_meshopt_compression") -> tuple[Path, object]:
+    """A one-part GLB whose positions (version 1 of the attribute codec) and triangles are meshopt views."""
+    import meshopt
+
+    box = rounded_box((0.5, 0.8, 0.6))
+    verts, faces = box.vertices.astype(np.float32), box.faces.astype(np.uint32).ravel()
+    pos = meshopt.encode_gltf_buffer(verts, "ATTRIBUTES", version=1)
+    idx = meshopt.encode_gltf_buffer(faces, "TRIANGLES")
+    pos_padded = pos + b"\0" * (-len(pos) % 4)
+    views = [
+        {"buffer": 1, "byteLength": verts.nbytes, "byteStride": 12, "extensions": {ext: {
+            "buffer": 0, "byteLength": len(pos), "byteStride": 12, "count": len(verts), "mode": "ATTRIBUTES",
+            "filter": filt}}},
+        {"buffer": 1, "byteOffset": verts.nbytes, "byteLength": faces.nbytes, "extensions": {ext: {
+            "buffer": 0, "byteOffset": len(pos_padded), "byteLength": len(idx), "byteStride": 4,
+            "count": len(faces), "mode": "TRIANGLES"}}},
+    ]
+    binary = pos_padded + idx + b"\0" * (-len(idx) % 4)
+    doc = {
+        "asset": {"version": "2.0"},
+        "extensionsUsed": [ext], "extensionsRequired": [ext],
+        "buffers": [{"byteLength": len(binary)},
+                    {"byteLength": verts.nbytes + faces.nbytes, "extensions": {ext: {"fallback": True}}}],
+        "bufferViews": views,
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": len(verts), "type": "VEC3",
+             "min": verts.min(0).tolist(), "max": verts.max(0).tolist()},
+            {"bufferView": 1, "componentType": 5125, "count": len(faces), "type": "SCALAR"},
+        ],
+        "meshes": [{"name": "seat", "primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
+        "nodes": [{"name": "seat", "mesh": 0}],
+        "scenes": [{"nodes": [0]}], "scene": 0,
+    }
+    path = tmp_path / f"khr_meshopt_{filt}_{ext}.glb"
+    path.write_bytes(_glb(doc, binary))
+    return path, box
+
+
+def test_khr_meshopt_compression_reads_like_ext(variants, tmp_path):
+    """Khronos' KHR_meshopt_compression: the same JSON as EXT_meshopt_compression, v1 attribute data."""
+    path, box = _khr_meshopt_box(tmp_path)
+    check_glb(path.read_bytes())
+    shape = read_glb(path, category="chair")
+    assert len(shape.parts) == 1 and len(shape.parts[0].mesh.faces) == len(box.faces)
+    assert np.allclose(np.sort(shape.parts[0].mesh.vertices, axis=0), np.sort(box.vertices, axis=0), atol=1e-6)
+
+    def rename(doc, binary):  # gltf-transform's EXT file, as a KHR writer would name it
+        text = json.dumps(doc).replace("EXT_meshopt_compression", "KHR_meshopt_compression")
+        doc.clear()
+        doc.update(json.loads(text))
+
+    ext_file = variants["SheenChair", "meshopt"]
+    khr_file = _edited(ext_file, tmp_path, rename, "khr.glb")
+    _assert_same_geometry(read_glb(ext_file, category="chair"), read_glb(khr_file, category="chair"), 1e-9)
+
+    # COLOR is KHR's filter: under the EXT name it is a malformed file, named as such
+    bad, _ = _khr_meshopt_box(tmp_path, filt="COLOR", ext="EXT_meshopt_compression")
+    err = _code(bad)
+    assert err.code == "shape_corrupt" and "COLOR" in err.message and "EXT_meshopt_compression" in err.message

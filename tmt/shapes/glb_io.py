@@ -174,9 +174,9 @@ class _Doc:
     def view(self, index: Any, decode: bool = True) -> tuple[bytes, int, int, int | None]:
         """``(buffer, offset, length, stride)`` of a buffer view (with ``decode`` False, maybe no buffer)."""
         view = self.item("bufferViews", index)
-        meshopt = gltf_decode.extension(view, gltf_decode.MESHOPT)
+        meshopt = gltf_decode.meshopt_extension(view)
         if meshopt is not None:
-            return gltf_decode.meshopt_view(self, index, view, meshopt, decode)
+            return gltf_decode.meshopt_view(self, index, view, *meshopt, decode)
         buf_i = view["buffer"]
         if not isinstance(buf_i, int) or not 0 <= buf_i < len(self.buffers):
             raise self.fail("shape_corrupt", f"bufferViews[{index}] refers to a missing buffer")

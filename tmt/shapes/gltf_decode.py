@@ -2,8 +2,8 @@
 
 ``KHR_draco_mesh_compression`` (decoded with DracoPy) replaces a primitive's data by one Draco stream; its
 accessors keep their counts (but no buffer view), so the face limit is checked before decoding and the
-decoded counts must match them. ``EXT_meshopt_compression`` (decoded with meshopt) compresses buffer views:
-the view's own ``buffer`` is then a fallback that may hold no data at all. ``KHR_mesh_quantization`` needs no
+decoded counts must match them. ``EXT_meshopt_compression`` and ``KHR_meshopt_compression`` (decoded with
+meshopt) compress buffer views: the view's own ``buffer`` is then a fallback that may hold no data at all. ``KHR_mesh_quantization`` needs no
 decoding: its integer accessors read like any other.
 
 Data that does not decode raises ``shape_decode_failed`` naming the primitive or buffer view and the
@@ -24,12 +24,18 @@ if TYPE_CHECKING:  # glb_io imports this module
 
 DRACO = "KHR_draco_mesh_compression"
 MESHOPT = "EXT_meshopt_compression"
-DECODED = {DRACO, MESHOPT, "KHR_mesh_quantization"}
+# Khronos' ratification of the same scheme: the same JSON, plus the COLOR filter and version 1 of the
+# attribute codec (the decoder reads the version from the data)
+KHR_MESHOPT = "KHR_meshopt_compression"
+DECODED = {DRACO, MESHOPT, KHR_MESHOPT, "KHR_mesh_quantization"}
 # Required extensions that only change materials, textures or lights: the reader drops those (the output
 # gets library materials), so it reads such files correctly. Anything else required may change geometry.
 APPEARANCE_PREFIXES = ("KHR_materials_", "KHR_texture_", "EXT_texture_", "KHR_lights_")
 MESHOPT_MODES = ("ATTRIBUTES", "TRIANGLES", "INDICES")
-MESHOPT_FILTERS = ("NONE", "OCTAHEDRAL", "QUATERNION", "EXPONENTIAL")
+MESHOPT_FILTERS = {
+    MESHOPT: ("NONE", "OCTAHEDRAL", "QUATERNION", "EXPONENTIAL"),
+    KHR_MESHOPT: ("NONE", "OCTAHEDRAL", "QUATERNION", "EXPONENTIAL", "COLOR"),
+}
 # A compressed view of zeros decodes to far more than it stores: cap what a file's views may decode to
 # (256 MiB is ~10x the vertex data of a 500k-face shape), so a small upload cannot claim gigabytes.
 MAX_DECODED_BYTES = 1 << 28
@@ -50,10 +56,19 @@ def extension(obj: Any, name: str) -> Any:
     return extensions.get(name) if isinstance(extensions, dict) else None
 
 
+def meshopt_extension(obj: Any) -> tuple[str, Any] | None:
+    """(name, value) of the meshopt extension on a buffer or buffer view, EXT or KHR, or None."""
+    for name in (KHR_MESHOPT, MESHOPT):
+        ext = extension(obj, name)
+        if ext is not None:
+            return name, ext
+    return None
+
+
 def is_fallback_buffer(buf: dict[str, Any]) -> bool:
     """A buffer that only meshopt-compressed views refer to, so it may hold no data."""
-    ext = extension(buf, MESHOPT)
-    return isinstance(ext, dict) and ext.get("fallback") is True
+    found = meshopt_extension(buf)
+    return found is not None and isinstance(found[1], dict) and found[1].get("fallback") is True
 
 
 def _count(d: _Doc, obj: dict[str, Any], key: str, where: str, default: int | None = None) -> int:
@@ -67,21 +82,21 @@ def _count(d: _Doc, obj: dict[str, Any], key: str, where: str, default: int | No
 
 
 def meshopt_view(
-    d: _Doc, index: int, view: dict[str, Any], ext: Any, decode: bool
+    d: _Doc, index: int, view: dict[str, Any], name: str, ext: Any, decode: bool
 ) -> tuple[bytes, int, int, int | None]:
     """``(data, offset, length, stride)`` of a meshopt-compressed buffer view, like ``_Doc.view``.
 
     The compressed range is checked against its buffer; with ``decode`` False nothing is decoded (the data
     is then empty, the length the decoded one). Decoded views are kept in ``d.decoded_views``.
     """
-    where = f"bufferViews[{index}].extensions.{MESHOPT}"
+    where = f"bufferViews[{index}].extensions.{name}"
     if not isinstance(ext, dict):
         raise d.fail("shape_corrupt", f"{where} is not an object")
     src_i = _count(d, ext, "buffer", where)
     offset, length = _count(d, ext, "byteOffset", where, 0), _count(d, ext, "byteLength", where)
     count, stride = _count(d, ext, "count", where), _count(d, ext, "byteStride", where)
     mode, filt = ext.get("mode"), ext.get("filter", "NONE")
-    if mode not in MESHOPT_MODES or filt not in MESHOPT_FILTERS:
+    if mode not in MESHOPT_MODES or filt not in MESHOPT_FILTERS[name]:
         raise d.fail("shape_corrupt", f"{where}: unknown mode {mode!r} or filter {filt!r}")
     if src_i >= len(d.buffers) or offset + length > len(d.buffers[src_i]):
         raise d.fail("shape_corrupt", f"{where}: the compressed data lies outside its buffer")
