@@ -21,6 +21,7 @@ from tests.conftest import validate_gltf
 from tmt.errors import InputError
 from tmt.shapes import read_glb
 from tmt.shapes.glb_io import check_glb
+from tmt.shapes.gltf_decode import _varint as draco_varint
 from tmt.shapes.primitives import rounded_box
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -147,6 +148,21 @@ def test_bad_draco_data_is_decode_failed(variants, tmp_path):
 
     err = _code(_edited(src, tmp_path, recount, "recount.glb"))
     assert err.code == "shape_decode_failed" and "declares" in err.message
+
+    # a stream whose header claims more triangles than the accessor is refused at upload, before decoding
+    def claim(doc, binary):
+        prim = doc["meshes"][0]["primitives"][0]
+        view = doc["bufferViews"][prim["extensions"]["KHR_draco_mesh_compression"]["bufferView"]]
+        start = view.get("byteOffset", 0)
+        assert bytes(binary[start : start + 5]) == b"DRACO" and binary[start + 8] == 1  # edgebreaker
+        _, i = draco_varint(bytes(binary), start + 12)  # the vertex count; the face count follows
+        _, end = draco_varint(bytes(binary), i)
+        binary[i:end] = bytes([0xFF] * (end - i - 1) + [0x7F])  # the largest count of the same length
+
+    faces = read_glb(src, category="chair").parts[0].mesh.faces
+    with pytest.raises(InputError, match="states 16383 triangles") as err:
+        check_glb(_edited(src, tmp_path, claim, "claim.glb").read_bytes())
+    assert err.value.code == "shape_decode_failed" and f"declares {len(faces)}" in err.value.message
 
 
 def test_bad_meshopt_data_is_decode_failed(variants, tmp_path):

@@ -131,11 +131,57 @@ def _draco_ext(d: _Doc, prim: dict[str, Any], where: str) -> dict[str, Any] | No
     return ext
 
 
+def _varint(data: bytes, i: int) -> tuple[int, int]:
+    """(value, next offset) of a LEB128 varint; ValueError past the end or beyond 32 bits."""
+    value = shift = 0
+    while True:
+        if i >= len(data) or shift > 28:
+            raise ValueError("truncated varint")
+        byte = data[i]
+        i += 1
+        value |= (byte & 0x7F) << shift
+        shift += 7
+        if not byte & 0x80:
+            return value, i
+
+
+def draco_face_count(stream: bytes) -> int | None:
+    """The triangle count a Draco 2.2 mesh stream's header states, or None where it is not read here.
+
+    Read before decoding, so a few bytes that claim a billion faces are refused without the decoder
+    allocating for them. The header (Draco bitstream spec): "DRACO", version major and minor, encoder
+    type (1: mesh), method (0 sequential, 1 edgebreaker), 16 flag bits; with no metadata, the connectivity
+    follows: sequential gives the face count first, edgebreaker a traversal byte and the vertex count first.
+    """
+    if len(stream) < 11 or stream[:5] != b"DRACO" or stream[5:7] != b"\x02\x02" or stream[7] != 1:
+        return None
+    method, flags = stream[8], int.from_bytes(stream[9:11], "little")
+    if flags & 0x8000 or method not in (0, 1):  # metadata comes first: not parsed here
+        return None
+    try:
+        if method == 0:
+            return _varint(stream, 11)[0]
+        _, i = _varint(stream, 12)  # after the traversal type: the encoded vertices
+        return _varint(stream, i)[0]
+    except ValueError:
+        return None
+
+
 def check_draco(d: _Doc, prim: dict[str, Any], where: str) -> None:
-    """The structural checks of a Draco primitive (its extension and the range of its stream)."""
+    """The structural checks of a Draco primitive: its extension, the range of its stream, and the face
+    count its header states against the indices accessor's."""
     ext = _draco_ext(d, prim, where)
-    if ext is not None:
-        d.view(ext.get("bufferView"), decode=False)
+    if ext is None:
+        return
+    buf, off, length, _ = d.view(ext.get("bufferView"), decode=False)
+    stated = draco_face_count(bytes(buf[off : off + min(length, 64)]))
+    declared = _count(d, d.item("accessors", prim["indices"]), "count", f"accessors[{prim['indices']}]") // 3
+    if stated is not None and stated != declared:
+        raise d.fail(
+            "shape_decode_failed",
+            f"{where}: the {DRACO} stream states {stated} triangles where accessors[{prim['indices']}] "
+            f"declares {declared}",
+        )
 
 
 def draco_accessors(d: _Doc, prim: dict[str, Any], where: str) -> dict[int, np.ndarray]:
