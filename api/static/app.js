@@ -287,7 +287,7 @@ $("submit-form").addEventListener("submit", async (e) => {
   form.append("photo", chosen.photo, chosen.photo.name || "photo");
   form.append("shape", chosen.shape, chosen.shape.name || "shape.glb");
   const category = $("category").value;
-  const options = { preview_size: Number($("preview-size").value) };
+  const options = { preview_size: Number($("preview-size").value), up_axis: $("up-axis").value };
   if (category) options.category = category;
   form.append("options", JSON.stringify(options));
   $("submit").disabled = true;

@@ -50,6 +50,7 @@ try {
   // Previews at 512 px (preview_size), then the keyboard path: focus "use the bundled sample", Enter; focus
   // moves to submit; Enter.
   await page.selectOption("#preview-size", "512");
+  await page.selectOption("#up-axis", "y");
   await page.focus("#use-sample");
   await page.keyboard.press("Enter");
   await page.waitForFunction(() => document.activeElement && document.activeElement.id === "submit");
@@ -131,6 +132,7 @@ try {
   found.pressedAfterBest = await page.evaluate(() => [...document.querySelectorAll("#parts button.material[aria-pressed=true]")].map((b) => b.closest("tr").dataset.part + ":" + b.querySelector("span").textContent));
   await page.locator("#viewer").screenshot({ path: join(outDir, "viewer-best.png") });
   found.downloadHref = await page.getAttribute("#download-glb", "href");
+  found.upSource = await page.evaluate(async () => (await (await fetch(document.getElementById("download-report").href)).json()).up_source);
   found.external = external;
   await page.screenshot({ path: join(outDir, "page.png"), fullPage: true });
 } catch (err) {

@@ -48,6 +48,7 @@ def test_page_from_upload_to_rendered_result(stack, tmp_path):
     sizes = {p["alt"]: (p["w"], p["h"]) for p in found["previews"]}
     assert sizes["result"] == (512, 512) and sizes["comparison"] == (1024, 512), sizes
     assert found["downloadHref"].startswith("blob:")
+    assert found["upSource"] == "caller"  # the page's "Up axis: +Y" reached the worker
     # The viewer drew the model: many colours, not just its flat background.
     shot = np.asarray(Image.open(tmp_path / "viewer.png").convert("RGB"))
     colours = len(np.unique(shot.reshape(-1, 3), axis=0))
