@@ -2,12 +2,14 @@
 
 A Z-up chair read as Y-up lies on its back, and every later step (pose, projection, part labels) sees a
 shape it was never trained on. The caller can say (``up_axis="z"``); else the parts' names decide: parts
-named as standing low (leg, foot, base, wheel, ...) sit at the bottom of the shape along up, parts named
-as standing high (back, headboard, top, ...) at the top. Without such names the file's +Y is kept, as
-glTF defines it.
+named as standing low (leg, foot, base, wheel, ...) have their centres below the shape's middle along up,
+parts named as a top (top, tabletop, board, ...) above it. Without such names the file's +Y is kept, as
+glTF defines it. On 100 generated shapes per category turned Z-up, the names tell 79 % of chairs, 94 % of
+tables and 36 % of beds (a bed's named parts are mostly neither low nor high); none of 300 upright ones is
+turned.
 
 Geometry alone was tried and is not used: the part labeller, trained on upright shapes, is surer of its
-labels on an upright generated shape (+Z told right on 95-100 % of 120), but on the real GlamVelvetSofa
+labels on an upright generated shape (the right axis for 95-100 % of 120), but on the real GlamVelvetSofa
 and sofa_03 it was surer with the sofas lying on their backs (by 0.17 and 0.14 in mean label
 probability), so it would turn correct files over.
 
