@@ -226,13 +226,16 @@ class GlbBuilder:
         return doc
 
     def to_bytes(self) -> bytes:
-        """The GLB file: 12-byte header, JSON chunk (space padded), BIN chunk (zero padded) if any data."""
-        text = json.dumps(
-            self.to_json(), sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False
-        )
-        js = _pad(text.encode("utf-8"), b" ")
-        chunks = struct.pack("<II", len(js), CHUNK_JSON) + js
-        if self._bin:
-            bn = _pad(bytes(self._bin), b"\x00")
-            chunks += struct.pack("<II", len(bn), CHUNK_BIN) + bn
-        return GLB_MAGIC + struct.pack("<II", 2, 12 + len(chunks)) + chunks
+        """The GLB file (see ``glb_bytes``)."""
+        return glb_bytes(self.to_json(), bytes(self._bin))
+
+
+def glb_bytes(doc: dict[str, Any], binary: bytes | None) -> bytes:
+    """A GLB file: 12-byte header, JSON chunk (sorted keys, space padded), BIN chunk (zero padded) if any."""
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
+    js = _pad(text.encode("utf-8"), b" ")
+    chunks = struct.pack("<II", len(js), CHUNK_JSON) + js
+    if binary:
+        bn = _pad(binary, b"\x00")
+        chunks += struct.pack("<II", len(bn), CHUNK_BIN) + bn
+    return GLB_MAGIC + struct.pack("<II", 2, 12 + len(chunks)) + chunks

@@ -9,11 +9,10 @@ variants stay, so the file can still be switched.
 
 from __future__ import annotations
 
-import json
-import struct
 from collections.abc import Sequence
 
-from export.glb import CHUNK_JSON, GLB_MAGIC
+from export.glb import glb_bytes
+from tmt.shapes.glb_io import parse_container
 
 VARIANTS = "KHR_materials_variants"
 MAX_VARIANTS = 256  # a page sends one per part; this keeps a query string from asking for unbounded work
@@ -28,29 +27,19 @@ class UnknownVariant(ValueError):
         self.known = known
 
 
-def _split(glb: bytes) -> tuple[dict, bytes]:
-    magic, _version, _length = struct.unpack_from("<4sII", glb, 0)
-    json_len, json_type = struct.unpack_from("<II", glb, 12)
-    if magic != GLB_MAGIC or json_type != CHUNK_JSON:
-        raise ValueError("not a GLB with a JSON chunk first")
-    return json.loads(glb[20 : 20 + json_len]), glb[20 + json_len :]  # the BIN chunk, kept byte for byte
-
-
-def _join(doc: dict, rest: bytes) -> bytes:
-    text = json.dumps(doc, sort_keys=True, separators=(",", ":")).encode()
-    text += b" " * (-len(text) % 4)
-    body = struct.pack("<II", len(text), CHUNK_JSON) + text + rest
-    return GLB_MAGIC + struct.pack("<II", 2, 12 + len(body)) + body
+def _names(doc: dict) -> list[str]:
+    return [v.get("name", "") for v in doc.get("extensions", {}).get(VARIANTS, {}).get("variants", [])]
 
 
 def variant_names(glb: bytes) -> list[str]:
     """The file's variant names, in index order (empty when it has none)."""
-    doc, _ = _split(glb)
-    return [v.get("name", "") for v in doc.get("extensions", {}).get(VARIANTS, {}).get("variants", [])]
+    return _names(parse_container("result.glb", glb)[0])
 
 
 def select_variants(glb: bytes, names: Sequence[str]) -> bytes:
     """``glb`` with the variants ``names``, applied in order, as its primitives' default materials.
+
+    The BIN chunk is written back as it was (already padded, so byte for byte).
 
     Raises
     ------
@@ -63,8 +52,8 @@ def select_variants(glb: bytes, names: Sequence[str]) -> bytes:
         raise ValueError(f"{len(names)} variants is more than {MAX_VARIANTS}")
     if not names:
         return glb
-    doc, rest = _split(glb)
-    known = [v.get("name", "") for v in doc.get("extensions", {}).get(VARIANTS, {}).get("variants", [])]
+    doc, binary = parse_container("result.glb", glb)
+    known = _names(doc)
     index = {name: k for k, name in enumerate(known)}
     for name in names:
         if name not in index:
@@ -76,4 +65,4 @@ def select_variants(glb: bytes, names: Sequence[str]) -> bytes:
                 for mapping in prim.get("extensions", {}).get(VARIANTS, {}).get("mappings", []):
                     if k in mapping.get("variants", []):
                         prim["material"] = mapping["material"]
-    return _join(doc, rest)
+    return glb_bytes(doc, binary)

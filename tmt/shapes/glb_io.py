@@ -291,7 +291,7 @@ def _data_uri(doc: _Doc, uri: Any, what: str) -> bytes:
         raise doc.fail("shape_corrupt", f"{what} has an invalid base64 data URI") from err
 
 
-def _parse_container(src: str, data: bytes) -> tuple[dict[str, Any], bytes | None]:
+def parse_container(src: str, data: bytes) -> tuple[dict[str, Any], bytes | None]:
     """Check the GLB header and chunks; return the JSON document and the BIN chunk (or None)."""
 
     def corrupt(msg: str) -> InputError:
@@ -599,7 +599,7 @@ def _guarded(src: str, fn):
 
 def _inspect(src: str, data: bytes, max_faces: int) -> tuple[_Doc, list[tuple[int, np.ndarray]]]:
     """The structural checks (see ``check_glb``); returns the document and its mesh nodes."""
-    doc, bin_chunk = _parse_container(src, data)
+    doc, bin_chunk = parse_container(src, data)
     d = _Doc(src, doc, bin_chunk)
     unsupported = gltf_decode.unsupported(d.list("extensionsRequired"))
     if unsupported:
@@ -745,14 +745,14 @@ def _read(
             lazy["geometry"] = labeller.label([e.mesh for e in pieces()])
         return lazy["geometry"]
 
-    up, up_source = detect_up(
-        [e.mesh for e in pieces()], [[*e.names, *([e.hint.rsplit('/', 1)[-1]] if e.hint else [])] for e in pieces()], up_axis
-    )
+    # Up from the entries' names (a one-mesh file's pieces would share its names): before the pieces and
+    # the geometry labels, which then see the shape upright.
+    leaf_hints = [[e.hint.rsplit("/", 1)[-1]] if e.hint else [] for e in entries]
+    up, up_source = detect_up([e.mesh for e in entries], [[*e.names, *h] for e, h in zip(entries, leaf_hints)], up_axis)
     if up is not None:  # a Z-up file: parts are read upright; the frame lets a writer give back its axes
         for e in entries:
             e.mesh.apply_transform(up)
             e.transform = up @ e.transform
-        lazy.clear()  # the pieces and their geometry labels were of the lying shape
         d.frame = up if d.frame is None else up @ d.frame
 
     cat, cat_source = _pick_category(d, names, hints, category, category_geometry)

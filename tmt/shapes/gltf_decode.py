@@ -3,8 +3,8 @@
 ``KHR_draco_mesh_compression`` (decoded with DracoPy) replaces a primitive's data by one Draco stream; its
 accessors keep their counts (but no buffer view), so the face limit is checked before decoding and the
 decoded counts must match them. ``EXT_meshopt_compression`` and ``KHR_meshopt_compression`` (decoded with
-meshopt) compress buffer views: the view's own ``buffer`` is then a fallback that may hold no data at all. ``KHR_mesh_quantization`` needs no
-decoding: its integer accessors read like any other.
+meshopt) compress buffer views: the view's own ``buffer`` is then a fallback that may hold no data at all.
+``KHR_mesh_quantization`` needs no decoding: its integer accessors read like any other.
 
 Data that does not decode raises ``shape_decode_failed`` naming the primitive or buffer view and the
 extension; malformed extension objects raise ``shape_corrupt``.

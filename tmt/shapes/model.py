@@ -38,7 +38,7 @@ class Shape:
     Y-up axes (a uniform scale for a file in centimetres or millimetres, a rotation for a Z-up file; None
     when the file was in metres and Y-up, or the shape was generated): a writer applies its inverse to give
     back the file's own units and axes. ``up_source`` says how up was told (``tmt.shapes.up_axis``):
-    ``file`` (glTF's +Y kept), ``names`` or ``geometry`` (+Z found to be up).
+    ``file`` (glTF's +Y kept), ``names`` (+Z found to be up from the part names) or ``caller``.
     ``category_source`` says where a read shape's category came from: ``caller``, ``file`` (labels,
     extras or names) or ``geometry`` (the part labeller).
     """

@@ -79,8 +79,6 @@ def detect_up(
     material names. The source is ``"caller"`` when ``up_axis`` is ``"y"`` or ``"z"``, else ``"names"``
     when the names show +Z to be up.
     """
-    if up_axis not in UP_AXES:
-        raise ValueError(f"up_axis must be one of {UP_AXES}, not {up_axis!r}")
-    if up_axis != "auto":
+    if up_axis != "auto":  # read_glb has checked it is one of UP_AXES
         return (Z_UP_TO_Y_UP.copy() if up_axis == "z" else None), "caller"
     return (Z_UP_TO_Y_UP.copy(), "names") if _from_names(meshes, name_lists) else (None, "file")
