@@ -90,3 +90,31 @@ def test_cli_refuses_a_mismatched_resume(small_build):
     )
     assert proc.returncode == 2
     assert "manifest.json" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_one_family_build_dresses_upholstered_seating_as_one_cover(tmp_path, library):
+    """``--family armchair``: every shape is upholstered seating, whose seat base, back frame, arms and
+    cushions share one material (a sofa is covered all over), while its legs are drawn apart."""
+    config = BuildConfig("chair", shapes=6, views=1, seed=5, size=64, test_every=3, family="armchair")
+    build_dataset(config, tmp_path, library=library)
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["config"]["family"] == "armchair"
+    for index in range(config.shapes):
+        shape_dir = tmp_path / config.shape_id(index)
+        assert json.loads((shape_dir / "done.json").read_text())["family"] == "armchair"
+        assignment = json.loads((shape_dir / "assignment.json").read_text()).values()
+        cover = {a["material_id"] for a in assignment if material_group("chair", a["label"]) == "upholstery"}
+        leaves = {a["label"].split("/")[-1] for a in assignment}
+        assert {"seat_holistic_frame", "back_holistic_frame", "seat_single_surface"} <= leaves
+        assert len(cover) == 1
+
+
+def test_cli_refuses_an_unknown_family(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "tmt.cli", "data", "build", "--category", "chair", "--shapes", "1",
+         "--family", "ottoman", "--out", str(tmp_path / "out")],
+        capture_output=True, text=True, check=False,
+    )
+    assert proc.returncode == 2
+    assert "'ottoman'" in proc.stderr and "armchair" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "out").exists()

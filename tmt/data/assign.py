@@ -15,7 +15,7 @@ import numpy as np
 _GROUP_RULES: dict[str, tuple[tuple[str, tuple[str, ...]], ...]] = {
     "chair": (
         ("hardware", ("wheel", "caster", "knob", "lever", "mechanical_control")),
-        ("upholstery", ("seat_single_surface", "back_single_surface", "arm_sofa_style", "headrest", "footrest/chair_seat")),
+        ("upholstery", ("seat_single_surface", "back_single_surface", "arm_sofa_style", "seat_holistic_frame", "back_holistic_frame", "headrest", "footrest/chair_seat")),
         ("slats", ("back_surface_vertical_bar", "back_surface_horizontal_bar", "seat_surface_bar")),
         ("frame", ("",)),
     ),

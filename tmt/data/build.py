@@ -42,6 +42,7 @@ class BuildConfig:
     seed: int
     size: int = 256
     test_every: int = 10  # every n-th shape goes to the test split (the paper's 10:1)
+    family: str | None = None  # one structural family for every shape (None: drawn per shape)
 
     def shape_seed(self, index: int) -> int:
         return int(np.random.SeedSequence([self.seed, index]).generate_state(1)[0])
@@ -68,7 +69,7 @@ def build_shape(config: BuildConfig, index: int, out: Path, renderer: ShapeRende
     shape_dir.mkdir(parents=True, exist_ok=True)
     seed = config.shape_seed(index)
     rng = np.random.default_rng(seed)
-    shape = generate_shape(config.category, seed=seed)
+    shape = generate_shape(config.category, seed=seed, family=config.family)
     write_glb(shape, shape_dir / "shape.glb")
 
     vocab = vocabulary(config.category)
@@ -137,7 +138,10 @@ def build_dataset(
     from tmt.materials import load_library
 
     out = Path(out)
-    open_build(out, {"config": asdict(config), "format": 1})
+    settings = asdict(config)
+    if config.family is None:
+        del settings["family"]  # builds from before the option resume unchanged
+    open_build(out, {"config": settings, "format": 1})
     library = library or load_library()
     with ShapeRenderer(config.size, library) as renderer:
         records, built, elapsed = run_items(

@@ -13,7 +13,14 @@ from tmt.labels import CATEGORIES
 def _build(args: argparse.Namespace) -> int:
     from tmt.data.build import BuildConfig, build_dataset, print_progress
 
-    config = BuildConfig(args.category, args.shapes, args.views, args.seed, args.size, args.test_every)
+    from tmt.shapes import family_error
+
+    if error := family_error(args.category, args.family):
+        print(f"error: --family: {error}", file=sys.stderr)
+        return 2
+    config = BuildConfig(
+        args.category, args.shapes, args.views, args.seed, args.size, args.test_every, args.family
+    )
     summary = build_dataset(config, args.out, progress=print_progress)
     print(json.dumps(summary, indent=2))
     return 0
@@ -29,6 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     build.add_argument("--seed", type=int, default=0)
     build.add_argument("--size", type=_positive, default=256, help="render size in pixels")
     build.add_argument("--test-every", type=_positive, default=10, help="every n-th shape is held out for testing")
+    build.add_argument("--family", default=None, help="one structural family for every shape (default: drawn per shape)")
     build.add_argument("--out", required=True, help="output directory (re-running resumes it)")
     build.set_defaults(func=_build)
     register_pairs(sub)

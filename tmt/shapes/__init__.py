@@ -43,4 +43,11 @@ def generate_shape(category: str, seed: int, family: str | None = None) -> Shape
     return builder.shape(family, f"{category}_{family}_{seed}")
 
 
-__all__ = ["FAMILIES", "Part", "Shape", "generate_shape", "read_glb", "write_glb"]
+def family_error(category: str, family: str | None) -> str | None:
+    """The CLI message for a family the category does not have; None when ``family`` is None or known."""
+    if family is None or family in FAMILIES[category]:
+        return None
+    return f"unknown {category} family {family!r}; choose from {', '.join(FAMILIES[category])}"
+
+
+__all__ = ["FAMILIES", "family_error", "Part", "Shape", "generate_shape", "read_glb", "write_glb"]

@@ -62,14 +62,10 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _generate(args: argparse.Namespace) -> int:
-    from tmt.shapes import FAMILIES, generate_shape, write_glb
+    from tmt.shapes import family_error, generate_shape, write_glb
 
-    if args.family is not None and args.family not in FAMILIES[args.category]:
-        print(
-            f"error: unknown {args.category} family {args.family!r}; "
-            f"choose from {', '.join(FAMILIES[args.category])}",
-            file=sys.stderr,
-        )
+    if error := family_error(args.category, args.family):
+        print(f"error: {error}", file=sys.stderr)
         return 2
     if args.count < 0:
         print("error: --count must be >= 0", file=sys.stderr)

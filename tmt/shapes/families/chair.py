@@ -548,28 +548,49 @@ def rocking(b: Builder) -> None:
 
 
 def armchair(b: Builder) -> None:
+    """Upholstered seating: a club armchair, a two- or three-seat sofa, or an armless slipper chair.
+
+    The seat base, the back frame, the arms and the cushions are one upholstery group
+    (``tmt.data.assign``), as on real sofas, where the fabric or leather covers the whole body.
+    """
+    style = b.pick(("armchair", "armchair", "sofa", "sofa", "slipper"))
     H = b.u(0.38, 0.46)
-    W, D = b.u(0.65, 0.9), b.u(0.6, 0.8)
-    leg_h = b.u(0.0, 0.15)
-    aw = b.u(0.08, 0.2)
+    if style == "sofa":
+        W, D = b.u(1.3, 2.3), b.u(0.75, 1.0)
+    elif style == "slipper":
+        W, D = b.u(0.55, 0.75), b.u(0.55, 0.7)
+    else:
+        W, D = b.u(0.65, 0.9), b.u(0.6, 0.8)
+    tall_legs = style == "slipper" or b.chance(0.35)
+    leg_h = b.u(0.1, 0.25) if tall_legs else b.u(0.0, 0.1)
+    has_arms = style == "armchair" or (style == "sofa" and b.chance(0.75))
+    aw = b.u(0.08, 0.2) if has_arms else 0.0
     ah = H + b.u(0.12, 0.25)
     tc = b.u(0.1, 0.16)
     inner = W - 2 * aw
     r_soft = b.u(0.02, 0.06)
-    arms = [
-        P.rounded_box(
-            (aw, ah - leg_h, D), r_soft, 3, center=(sx * (W / 2 - aw / 2), leg_h + (ah - leg_h) / 2, 0)
-        )
-        for sx in (-1, 1)
-    ]
-    b.add_all("arm", "chair_arm/arm_sofa_style", arms)
+    if has_arms:
+        arms = [
+            P.rounded_box(
+                (aw, ah - leg_h, D), r_soft, 3, center=(sx * (W / 2 - aw / 2), leg_h + (ah - leg_h) / 2, 0)
+            )
+            for sx in (-1, 1)
+        ]
+        b.add_all("arm", "chair_arm/arm_sofa_style", arms)
     base_top = H - tc
     b.add(
         "seat_base",
-        "chair_seat/seat_support",
-        P.rounded_box((inner + 0.01, base_top - leg_h, D), 0.01, 2, center=(0, (leg_h + base_top) / 2, 0)),
+        "chair_seat/seat_frame/seat_holistic_frame",
+        P.rounded_box(
+            (inner + (0.01 if has_arms else 0.0), base_top - leg_h, D),
+            0.01 if has_arms else r_soft * 0.5,
+            2,
+            center=(0, (leg_h + base_top) / 2, 0),
+        ),
     )
-    n_cush = 2 if inner > 0.62 and b.chance(0.6) else 1
+    n_cush = max(1, min(3, int(round(inner / b.u(0.5, 0.75))))) if style == "sofa" else (
+        2 if inner > 0.62 and b.chance(0.6) else 1
+    )
     cw = inner / n_cush
     bd = b.u(0.12, 0.2)
     cush = [
@@ -582,7 +603,7 @@ def armchair(b: Builder) -> None:
         for k in range(n_cush)
     ]
     b.add_all("seat_cushion", SEAT, cush)
-    hb = b.u(0.35, 0.55)
+    hb = b.u(0.45, 0.65) if style == "slipper" else b.u(0.3, 0.55)
     b.add(
         "back_frame",
         "chair_back/back_frame/back_holistic_frame",
@@ -594,19 +615,30 @@ def armchair(b: Builder) -> None:
         ),
     )
     bp = _BackPlane(base_top, D / 2 - bd * 0.75, b.u(0.1, 0.25))
-    back = P.moved(P.cushion((inner - 0.01, bd * 0.5, hb), bd * 0.2, b.u(0.01, 0.03)), rot_x=np.pi / 2)
-    b.add("back_cushion", BACK, bp.place(back, 0, hb / 2 + 0.02))
+    n_back = n_cush if style == "sofa" and b.chance(0.7) else 1
+    bw = (inner - 0.01) / n_back
+    backs = [
+        bp.place(
+            P.moved(P.cushion((bw - 0.01, bd * 0.5, hb), bd * 0.2, b.u(0.01, 0.03)), rot_x=np.pi / 2),
+            -inner / 2 + 0.005 + bw * (k + 0.5),
+            hb / 2 + 0.02,
+        )
+        for k in range(n_back)
+    ]
+    b.add_all("back_cushion", BACK, backs)
     if leg_h > 0.03:
-        thick = b.u(0.03, 0.05)
+        # Tall legs are often thin and splayed (mid-century sofas, slipper chairs); low ones are blocks.
+        thick = b.u(0.018, 0.04) if tall_legs else b.u(0.03, 0.05)
+        inset = b.u(0.02, 0.08)
         _legs(
             b,
             leg_h + 0.005,
-            W / 2 - thick,
-            D / 2 - thick,
+            W / 2 - thick - inset,
+            D / 2 - thick - inset,
             thick,
             b.pick(("round", "square")),
-            b.u(0.0, 0.02),
-            b.u(0.6, 0.9),
+            b.u(0.0, 0.04) if tall_legs else b.u(0.0, 0.02),
+            b.u(0.5, 0.9),
         )
     else:
         feet = [
