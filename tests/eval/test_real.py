@@ -14,7 +14,7 @@ from tests.integration.stack import REPO
 from tmt.cli import main
 from tmt.eval.groups import GROUPS, part_group
 from tmt.eval.real import HELD_OUT, choose_shapes, colour_error, group_category, shape_pool
-from tmt.eval.real_report import HEADING, replace_section, section, summarise_real
+from tmt.eval.real_report import HEADING, LIKE_HEADING, replace_section, section, summarise_real
 from tmt.labels import CATEGORIES, vocabulary
 from tmt.shapes import FAMILIES, generate_shape
 
@@ -166,6 +166,10 @@ def test_pooled_figures_and_the_section_replace_an_earlier_one():
             "manifest.json",
         ),
         (
+            '[{"file": "x.jpg", "kind": "photo", "category": "chair", "groups": {}, "like": ["ottoman"]}]',
+            "manifest.json",
+        ),  # a look-alike family the category does not have
+        (
             '[{"file": "x.jpg", "kind": "photo", "category": "chair", "groups": {}}]',
             "x.jpg",
         ),  # a listed photo is missing
@@ -191,7 +195,7 @@ def test_tmt_eval_real_writes_its_results_and_keeps_the_rest(tmp_path, capsys):
     )
     leather, steel = {"material": "leather", "colour": "brown"}, {"material": "metal", "colour": "grey"}
     entries = [
-        {"file": "photos/armchair.jpg", "kind": "photo", "category": "chair", "object": "armchair"},
+        {"file": "photos/armchair.jpg", "kind": "photo", "category": "chair", "object": "armchair", "like": ["armchair"]},
         {
             "file": None,
             "kind": "asset",
@@ -228,8 +232,17 @@ def test_tmt_eval_real_writes_its_results_and_keeps_the_rest(tmp_path, capsys):
         "refused",
     }
     assert (
-        set(real) == keys | {"transfers"} and real["refused"] == {} and real["transferred"] == real["overall"]
+        set(real) == keys | {"transfers", "like"}
+        and real["refused"] == {}
+        and real["transferred"] == real["overall"]
     )
+    # The second protocol: the photo whose entry names look-alike families on a held-out shape of one,
+    # the entry that names none on the category's pool as before.
+    like = real["like"]
+    assert set(like) == keys | {"transfers"} and len(like["transfers"]) == 2
+    assert like["transfers"][0]["shape_family"] == "armchair" and like["transfers"][0]["shape_seed"] >= HELD_OUT
+    assert like["transfers"][1]["shape_seed"] == real["transfers"][1]["shape_seed"]
+    assert like["overall"]["groups"] == 5
     assert (real["meta"]["images"], real["meta"]["entries"], real["meta"]["skipped"]) == (
         2,
         3,
@@ -246,8 +259,10 @@ def test_tmt_eval_real_writes_its_results_and_keeps_the_rest(tmp_path, capsys):
     assert set(real["meta"]["models"]) >= {"pose", "translation_chair"}
     page = (docs / "results.md").read_text()
     assert "synthetic" in page and "stale" not in page and page.count(HEADING) == 1
-    png = (docs / "results" / "real_gallery.png").read_bytes()
-    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
+    assert LIKE_HEADING in page
+    for name in ("real_gallery.png", "real_gallery_like.png"):
+        png = (docs / "results" / name).read_bytes()
+        assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
     out = capsys.readouterr().out
     assert f"{overall['groups']} part groups: {overall['right_pct']}% right" in out and "CIEDE2000" in out
 

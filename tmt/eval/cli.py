@@ -82,7 +82,7 @@ def _eval_real(args: argparse.Namespace) -> int:
     """``tmt eval --real``: the real-photo development set; only its part of the results is rewritten."""
     from tmt.eval.manifest import DEFAULT_MANIFEST, load_manifest
     from tmt.eval.real import HELD_OUT, SHAPE_POOL, RealEvaluator
-    from tmt.eval.real_report import GALLERY, gallery, save_real, summarise_real
+    from tmt.eval.real_report import GALLERY, GALLERY_LIKE, gallery, save_real, summarise_real
     from tmt.eval.report import git_state
 
     def log(message: str) -> None:
@@ -96,6 +96,8 @@ def _eval_real(args: argparse.Namespace) -> int:
     evaluator = RealEvaluator(args.models, args.shapes_per_photo)
     try:
         transfers = evaluator.evaluate(manifest, log=log)
+        log("the same images on shapes like the photographed objects (the entries' 'like' families)")
+        like_transfers = evaluator.evaluate(manifest, log=log, like=True)
         models = evaluator.pipeline.model_hashes
     finally:
         evaluator.close()
@@ -121,7 +123,9 @@ def _eval_real(args: argparse.Namespace) -> int:
         **git_state(),
     }
     real = summarise_real([t.record for t in transfers], meta)
+    real["like"] = summarise_real([t.record for t in like_transfers], meta)
     gallery(transfers, docs_dir / "results" / GALLERY, args.shapes_per_photo)
+    gallery(like_transfers, docs_dir / "results" / GALLERY_LIKE, args.shapes_per_photo)
     save_real(docs_dir, real)
     overall = real["overall"]
     right = "-" if overall["right_pct"] is None else f"{overall['right_pct']}%"
@@ -133,6 +137,11 @@ def _eval_real(args: argparse.Namespace) -> int:
     )
     for name, row in real["by_category"].items():
         print(f"  {name:6s} {row['right']}/{row['groups']} right, CIEDE2000 {row['ciede2000_mean']}")
+    like = real["like"]["overall"]
+    print(
+        f"on shapes like the objects: {like['groups']} part groups, {like['right_pct']}% right; "
+        f"mean CIEDE2000 {like['ciede2000_mean']}"
+    )
     print(
         f"wrote {docs_dir / 'results.json'} (real) and the Real photos section of {docs_dir / 'results.md'}"
     )

@@ -6,7 +6,11 @@ The file is a JSON list of entries (or an object with the list under ``entries``
      "object": "...", "source": "...", "licence": "...", "author": "...",
      "asset_dir": "runs/real-assets/<name>",           (assets only)
      "renders": ["renders/<name>_0.png", ...],         (assets, once rendered into photos)
-     "groups": {"chair_seat": {"material": "leather", "colour": "dark brown"}, ...}}
+     "groups": {"chair_seat": {"material": "leather", "colour": "dark brown"}, ...},
+     "like": ["armchair", ...]}                        (optional)
+
+``like`` names the generated families (``tmt shapes families``) that look like the object, the
+shapes a user with that photo would dress: ``tmt eval --real`` scores the photo on them as well.
 
 The images evaluated are an entry's ``file`` (a photo) and every path under its ``renders``; an
 entry with neither is skipped (an asset not rendered yet). A relative path is taken from the
@@ -41,6 +45,7 @@ class RealImage:
     category: str
     object: str
     groups: dict[str, dict[str, str]]
+    like: tuple[str, ...] = ()  # generated families that look like the object
 
 
 @dataclass(frozen=True)
@@ -75,6 +80,19 @@ def _check_groups(path: Path, where: str, category: str, groups) -> dict[str, di
     return out
 
 
+def _check_like(path: Path, where: str, category: str, like) -> tuple[str, ...]:
+    from tmt.shapes import FAMILIES
+
+    if not isinstance(like, list) or not all(isinstance(f, str) for f in like):
+        raise _malformed(path, f"{where}: 'like' must be a list of {category} family names")
+    unknown = [f for f in like if f not in FAMILIES[category]]
+    if unknown:
+        raise _malformed(
+            path, f"{where}: 'like' names {unknown[0]!r}, not a {category} family ({', '.join(FAMILIES[category])})"
+        )
+    return tuple(like)
+
+
 def _resolve(path: Path, name: str) -> Path:
     """From the manifest's folder, else from the repository root (an asset's renders under runs/)."""
     here, root = path.parent / name, REPO / name
@@ -105,6 +123,7 @@ def load_manifest(path: str | Path) -> Manifest:
         if kind not in KINDS:
             raise _malformed(path, f"{where}: 'kind' must be one of {', '.join(KINDS)}, got {kind!r}")
         groups = _check_groups(path, where, category, entry.get("groups"))
+        like = _check_like(path, where, category, entry.get("like", []))
         names = entry.get("renders", [])
         if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
             raise _malformed(path, f"{where}: 'renders' must be a list of image paths")
@@ -121,5 +140,5 @@ def load_manifest(path: str | Path) -> Manifest:
                 raise InputError(
                     str(image), "manifest_image_missing", f"listed in {path} ({where}) but not found"
                 )
-            images.append(RealImage(image, name, i, kind, category, obj, groups))
+            images.append(RealImage(image, name, i, kind, category, obj, groups, like))
     return Manifest(path, images, len(entries), skipped)

@@ -4,6 +4,8 @@ Each image of the manifest (:mod:`tmt.eval.manifest`) goes through the product's
 (``TransferPipeline.infer``) onto K segmented shapes of its category, generated from the held-out
 half of the seed range (no training shape): from a fixed pool of seeds, the K that have the most of
 the photo's labelled groups (ties: lower seed first), so a photo with arms meets shapes with arms.
+With ``like`` the K come instead from held-out shapes of the families the manifest says look like
+the object (a sofa photo on generated sofas and armchairs), the shapes a user would dress with it.
 
 For every group the photo labels and the shape has:
 
@@ -52,10 +54,11 @@ class Transfer:
     result: np.ndarray | None
 
 
-def shape_pool(category: str, size: int = SHAPE_POOL) -> list[PoolShape]:
+def shape_pool(category: str, size: int = SHAPE_POOL, family: str | None = None) -> list[PoolShape]:
+    """Held-out shapes of ``category``; with ``family`` forced, every seed gives one of that family."""
     pool = []
     for seed in range(HELD_OUT, HELD_OUT + size):
-        shape = generate_shape(category, seed)
+        shape = generate_shape(category, seed, family)
         groups = frozenset(g for g in (part_group(category, p.label) for p in shape.parts) if g)
         pool.append(PoolShape(seed, shape.family, groups, write_glb(shape, None)))
     return pool
@@ -81,14 +84,26 @@ class RealEvaluator:
         self.specs = self.pipeline.library.specs
         self.shapes_per_photo = shapes_per_photo
         self._pools: dict[str, list[PoolShape]] = {}
+        self._family_pools: dict[tuple[str, str], list[PoolShape]] = {}
 
     def close(self) -> None:
         self.pipeline.close()
 
-    def shapes_for(self, image: RealImage) -> list[PoolShape]:
-        if image.category not in self._pools:
-            self._pools[image.category] = shape_pool(image.category)
-        return choose_shapes(self._pools[image.category], set(image.groups), self.shapes_per_photo)
+    def shapes_for(self, image: RealImage, like: bool = False) -> list[PoolShape]:
+        """The shapes a photo is scored on: from the category's pool, or (``like``) from its look-alike families."""
+        if like and image.like:
+            candidates = []
+            for family in image.like:
+                key = (image.category, family)
+                if key not in self._family_pools:
+                    self._family_pools[key] = shape_pool(image.category, family=family)
+                candidates += self._family_pools[key]
+            candidates.sort(key=lambda s: s.seed)  # several families: lower seeds first among equals
+        else:
+            if image.category not in self._pools:
+                self._pools[image.category] = shape_pool(image.category)
+            candidates = self._pools[image.category]
+        return choose_shapes(candidates, set(image.groups), self.shapes_per_photo)
 
     def transfer(self, image: RealImage, shape: PoolShape, photo: bytes) -> Transfer:
         record = {
@@ -161,11 +176,12 @@ class RealEvaluator:
             )
         return out
 
-    def evaluate(self, manifest: Manifest, log=None) -> list[Transfer]:
+    def evaluate(self, manifest: Manifest, log=None, like: bool = False) -> list[Transfer]:
+        """Every image on its shapes (``like``: the look-alike families' shapes, where the entry names them)."""
         transfers, started = [], time.perf_counter()
         for n, image in enumerate(manifest.images):
             photo = image.path.read_bytes()
-            for shape in self.shapes_for(image):
+            for shape in self.shapes_for(image, like):
                 transfers.append(self.transfer(image, shape, photo))
             if log:
                 log(f"[{n + 1}/{len(manifest.images)}] {image.name} ({time.perf_counter() - started:.0f} s)")

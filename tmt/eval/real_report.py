@@ -15,6 +15,8 @@ from tmt.materials import CATEGORIES as MATERIALS
 
 HEADING = "## Real photos"
 GALLERY = "real_gallery.png"
+GALLERY_LIKE = "real_gallery_like.png"
+LIKE_HEADING = "### Onto shapes like the photographed object"
 GALLERY_ROWS = 48
 
 
@@ -101,26 +103,7 @@ def section(real: dict) -> list[str]:
             if real["refused"]
             else []
         ),
-        "| | part groups | right | mean CIEDE2000 | groups with colour |",
-        "|---|---|---|---|---|",
-        f"| **all** | {_cells(real['overall'])} |",
-        f"| all but the refused photos | {_cells(real['transferred'])} |",
-        *[f"| {name} | {_cells(row)} |" for name, row in real["by_category"].items()],
-        *[f"| {name} | {_cells(row)} |" for name, row in real["by_group"].items()],
-        *[f"| labelled {name} | {_cells(row)} |" for name, row in real["by_material"].items()],
-        "",
-        "Confusion (rows: the label's material; columns: predicted):",
-        "",
-    ]
-    columns = list(next(iter(real["confusion"].values()), {}))
-    lines += [
-        "| label | " + " | ".join(columns) + " |",
-        "|---|" + "---|" * len(columns),
-        *[
-            f"| {label} | " + " | ".join(str(row[c]) for c in columns) + " |"
-            for label, row in real["confusion"].items()
-        ],
-        "",
+        *_table(real, refused_row=True),
         (
             "Per row: the photo (framed, as the networks see it) | the result on each shape from the photo's view | "
             "each group's label and the predicted category per shape (with CIEDE2000)."
@@ -129,7 +112,52 @@ def section(real: dict) -> list[str]:
         f"![Real photos](results/{GALLERY})",
         "",
     ]
+    if "like" in real:
+        lines += like_section(real["like"])
     return lines
+
+
+def _table(real: dict, refused_row: bool = False) -> list[str]:
+    """Pooled rows and the confusion matrix of one protocol's figures."""
+    columns = list(next(iter(real["confusion"].values()), {}))
+    return [
+        "| | part groups | right | mean CIEDE2000 | groups with colour |",
+        "|---|---|---|---|---|",
+        f"| **all** | {_cells(real['overall'])} |",
+        *([f"| all but the refused photos | {_cells(real['transferred'])} |"] if refused_row else []),
+        *[f"| {name} | {_cells(row)} |" for name, row in real["by_category"].items()],
+        *[f"| {name} | {_cells(row)} |" for name, row in real["by_group"].items()],
+        *[f"| labelled {name} | {_cells(row)} |" for name, row in real["by_material"].items()],
+        "",
+        "Confusion (rows: the label's material; columns: predicted):",
+        "",
+        "| label | " + " | ".join(columns) + " |",
+        "|---|" + "---|" * len(columns),
+        *[
+            f"| {label} | " + " | ".join(str(row[c]) for c in columns) + " |"
+            for label, row in real["confusion"].items()
+        ],
+        "",
+    ]
+
+
+def like_section(like: dict) -> list[str]:
+    """The second protocol: each image on held-out shapes of the families its entry names as look-alikes."""
+    images = len({(r["entry"], r["image"]) for r in like["transfers"]})
+    return [
+        LIKE_HEADING,
+        "",
+        (
+            f"The same {images} images, each on {like['meta']['shapes_per_photo']} held-out generated shapes of the "
+            "families its manifest entry names under `like` (a sofa photo on generated sofas and armchairs, a "
+            "wooden kitchen chair on spindle-back chairs): the shapes a user with that photo would dress. Scored "
+            "as above:"
+        ),
+        "",
+        *_table(like),
+        f"![Real photos on look-alike shapes](results/{GALLERY_LIKE})",
+        "",
+    ]
 
 
 def replace_section(text: str, lines: list[str]) -> str:
