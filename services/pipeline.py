@@ -306,7 +306,7 @@ class TransferPipeline:
         backbone = self.model(MATERIAL_BACKBONE)
         photo_labels = [shape.parts[i].label for i in regions.photo_parts]
         on_photo = predict_regions(  # one backbone run for both kinds of photo region
-            self.model(EXEMPLAR_PREDICTOR), prepared.rgb, regions.photo_mask,
+            self.model(EXEMPLAR_PREDICTOR), prepared.rgb, prepared.mask,  # the mask at the photo's size
             regions.exemplar_masks + regions.photo_masks,
             backbone=backbone, category=shape.category, labels=regions.exemplar_labels + photo_labels,
         )

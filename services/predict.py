@@ -31,9 +31,14 @@ def backbone_for(model: OnnxModel) -> OnnxModel:
 
 
 def region_descriptors(
-    backbone: OnnxModel, rgb: np.ndarray, region_masks: list[np.ndarray], context: np.ndarray | None = None
+    backbone: OnnxModel,
+    rgb: np.ndarray,
+    region_masks: list[np.ndarray],
+    context: np.ndarray | None = None,
+    object_mask: np.ndarray | None = None,
 ) -> np.ndarray:
-    return describe_regions(lambda x: list(backbone.run(image=x).values()), rgb, np.stack(region_masks), context)
+    run = lambda x: list(backbone.run(image=x).values())  # noqa: E731
+    return describe_regions(run, rgb, np.stack(region_masks), context, object_mask)
 
 
 def head_arrays(model: OnnxModel) -> tuple[np.ndarray, np.ndarray]:
@@ -71,7 +76,8 @@ def predict_regions(
 
     rgb : (H, H, 3) uint8, the object cut out over white and framed (any size; the photo at 256 px
     keeps more texture than at the regions' size). region_masks : R masks (S, S) bool.
-    ``object_mask`` is not needed (the framing is the caller's) and kept for the callers' symmetry.
+    ``object_mask`` (any square size; None: the regions alone) bounds the regions' colour statistics to
+    the object's pixels; pass it at the image's size, where thin parts still have pixels of their own.
     ``labels``: each region's PartNet label path in ``category`` (None where unknown), for heads
     trained with the part context.
     Returns (R, n_materials) float32.
@@ -80,7 +86,7 @@ def predict_regions(
     if not region_masks:
         return np.zeros((0, n_materials), np.float32)
     context = head_context(model, category, labels, len(region_masks))
-    descriptors = region_descriptors(backbone or backbone_for(model), rgb, region_masks, context)
+    descriptors = region_descriptors(backbone or backbone_for(model), rgb, region_masks, context, object_mask)
     out = model.run(region=descriptors)
     material_category, material_lab = head_arrays(model)
     rule = model.sidecar["colour_rule"]

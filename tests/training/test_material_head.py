@@ -14,7 +14,7 @@ from services.models import load_model
 from services.predict import predict_regions
 from tmt.data.assign import MATERIAL_GROUPS
 from tmt.data.build import BuildConfig, build_dataset
-from tmt.vision.regions import colour_stats, part_context, pool_under_masks, to_lab
+from tmt.vision.regions import colour_stats, part_context, pool_under_masks, region_colours, to_lab
 from training.material.features import FeatureConfig
 from training.material.fit import colour_floor, fit_material
 from training.material.head import FeatureSet
@@ -48,6 +48,26 @@ def test_colour_stats_are_the_regions_lab():
     np.testing.assert_allclose(stats[0, :3], red, atol=1e-3)
     np.testing.assert_allclose(stats[0, 3:], 0.0, atol=1e-3)
     assert stats[1, 3:].max() > 10  # a mixed region has spread
+
+
+def test_a_thin_legs_colour_is_its_own_pixels_not_the_white_around_it():
+    """A leg 3 px wide in the 256 px framed photo is a 1-2 px region at 128 px: averaged down, its colour
+    would be half the white background; upsampled and kept to the object mask it is the leg's."""
+    rgb = np.full((256, 256, 3), 255, np.uint8)
+    rgb[40:220, 101:104] = (30, 30, 35)  # a dark metal leg over white
+    object_mask = np.zeros((256, 256), bool)
+    object_mask[40:220, 101:104] = True
+    region = np.zeros((1, 128, 128), bool)
+    region[0, 20:110, 50:52] = True  # the leg at the regions' size, a little wider than the leg
+    dark = to_lab(np.array([[[30, 30, 35]]], np.uint8))[0, 0]
+    own = region_colours(rgb, region, object_mask)
+    np.testing.assert_allclose(own[0, :3], dark, atol=1e-3)
+    small = cv2.resize(rgb, (128, 128), interpolation=cv2.INTER_AREA)
+    assert colour_stats(small, region)[0, 0] > dark[0] + 20  # what averaging down gave: much lighter
+    # A region with no object pixel under it keeps its own pixels rather than none.
+    off = np.zeros((1, 128, 128), bool)
+    off[0, 0:4, 0:4] = True
+    np.testing.assert_allclose(region_colours(rgb, off, object_mask)[0, :3], to_lab(rgb[:1, :1])[0, 0], atol=1e-3)
 
 
 def test_part_context_is_the_labels_material_group():

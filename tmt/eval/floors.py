@@ -10,11 +10,10 @@ Both give one-hot probabilities, so the pipeline's assignment rule runs on them 
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 from services.models import OnnxModel
-from tmt.vision.regions import colour_stats
+from tmt.vision.regions import region_colours
 
 FLOORS = ("colour_nn", "most_common")
 
@@ -33,9 +32,7 @@ class Floors:
             return []
         if floor == "most_common":
             return [self.most_common] * len(region_masks)
-        size = region_masks[0].shape[0]
-        small = rgb if rgb.shape[0] == size else cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
-        stats = colour_stats(small, np.stack(region_masks))
+        stats = region_colours(rgb, np.stack(region_masks))  # as the descriptors' colour columns
         d = (self.colour**2).sum(1)[None, :] - 2.0 * stats @ self.colour.T
         return self.material[d.argmin(1)].tolist()
 

@@ -181,7 +181,9 @@ class Evaluator:
         region_truth = [label_material[v] for v in present]
         region_labels = [vocab.path_of(v) for v in present]
         for setting, stem in TABLE1.items():
-            ids = self._predict_ids(stem, inference.prepared.rgb, mask, region_masks, category, region_labels)
+            ids = self._predict_ids(
+                stem, inference.prepared.rgb, inference.prepared.mask, region_masks, category, region_labels
+            )
             if ids is not None:
                 result.table1[setting] = self._score(ids, region_truth)
         for floor in FLOORS:

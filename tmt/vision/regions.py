@@ -86,25 +86,48 @@ def part_context(category: str, labels: Sequence[str | None]) -> np.ndarray:
     return out
 
 
+def region_colours(rgb: np.ndarray, masks: np.ndarray, object_mask: np.ndarray | None = None) -> np.ndarray:
+    """Lab mean and std of each region on the object's own pixels, at the image's full resolution.
+
+    Regions live at the translation's size (128 px) and the framed image has twice that: each mask is
+    upsampled to the image and kept to the object mask, so a thin leg's colour is the leg's pixels,
+    not the leg averaged down with the white around it. A region with no object pixel keeps its own.
+    """
+    size = rgb.shape[0]
+
+    def at_size(mask: np.ndarray) -> np.ndarray:
+        if mask.shape[0] == size:
+            return mask.astype(bool)
+        return cv2.resize(mask.astype(np.uint8), (size, size), interpolation=cv2.INTER_NEAREST) > 0
+
+    regions = np.stack([at_size(m) for m in masks])
+    if object_mask is not None:
+        kept = regions & at_size(object_mask)[None]
+        empty = ~kept.reshape(len(kept), -1).any(1)
+        kept[empty] = regions[empty]
+        regions = kept
+    return colour_stats(rgb, regions)
+
+
 def describe_regions(
     run_backbone: Callable[[np.ndarray], Sequence[np.ndarray]],
     rgb: np.ndarray,
     masks: np.ndarray | Sequence[np.ndarray],
     context: np.ndarray | None = None,
+    object_mask: np.ndarray | None = None,
 ) -> np.ndarray:
     """Descriptors of the regions of one image: pooled backbone features, the part context when given
-    (``part_context``), then the 6 colour statistics (always last).
+    (``part_context``), then the 6 colour statistics (always last; ``region_colours``).
 
     run_backbone : (1, 3, 224, 224) -> feature maps (1, C_k, h_k, w_k), shallow to deep.
     rgb : (H, H, 3) uint8, the object cut out over white (any size: the backbone sees it at 224 px).
-    masks : R masks (S, S) bool, S need not be H; the colour statistics are taken at S.
+    masks : R masks (S, S) bool, S need not be H; the colour statistics are taken at H.
+    object_mask : the object's mask (any square size), which the colour statistics keep to.
     Returns (R, sum C_k + 6) float32.
     """
     masks = np.asarray(masks, bool)
     if len(masks) == 0:
         return np.zeros((0, 0), np.float32)
     maps = [m[0] for m in run_backbone(backbone_input(rgb))]
-    size = masks.shape[1]
-    small = rgb if rgb.shape[0] == size else cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
-    parts = [pool_under_masks(maps, masks), *([] if context is None else [context]), colour_stats(small, masks)]
+    parts = [pool_under_masks(maps, masks), *([] if context is None else [context]), region_colours(rgb, masks, object_mask)]
     return np.concatenate(parts, axis=1).astype(np.float32)

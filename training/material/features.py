@@ -72,7 +72,8 @@ def label_paths(assignment: dict) -> dict[int, str]:
 
 
 def view_regions(rgb, alpha, label, true_mask, label_material, rng, config: FeatureConfig):
-    """One degraded copy of a view -> (framed 256 px RGB, (R, 128, 128) masks, material ids, kinds, label ids)."""
+    """One degraded copy of a view -> (framed 256 px RGB, its object mask, (R, 128, 128) masks, material ids,
+    kinds, label ids)."""
     rgb, _ = photo_degrade(rgb, rng, config.degrade)
     mask = true_mask if alpha is None else alpha > 127
     if alpha is None and rng.random() < config.separate_share:
@@ -99,7 +100,7 @@ def view_regions(rgb, alpha, label, true_mask, label_material, rng, config: Feat
             materials.append(label_material[region.label_id])
             kinds.append(1)
             region_labels.append(region.label_id)
-    return prepared.rgb, masks, materials, kinds, region_labels
+    return prepared.rgb, prepared.mask, masks, materials, kinds, region_labels
 
 
 _SESSION = None
@@ -133,13 +134,13 @@ def shape_features(job: tuple[str, str, int, dict]) -> dict:
         if view is None or not view[3].any():
             continue
         for _ in range(config.copies):
-            framed, masks, mats, kind, region_labels = view_regions(*view, label_material, rng, config)
+            framed, object_mask, masks, mats, kind, region_labels = view_regions(*view, label_material, rng, config)
             if masks:
                 context = None
                 if config.context:
                     names = [paths[i] for i in region_labels]
                     context = part_context(names[0].split("/")[0], names)
-                rows.append(describe_regions(run, framed, np.stack(masks), context))
+                rows.append(describe_regions(run, framed, np.stack(masks), context, object_mask))
                 materials += mats
                 kinds += kind
     if not rows:
