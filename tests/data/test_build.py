@@ -109,6 +109,24 @@ def test_one_family_build_dresses_upholstered_seating_as_one_cover(tmp_path, lib
         assert len(cover) == 1
 
 
+def test_padded_parts_are_covered_in_fabric_or_leather(library):
+    """Cushions are fabric or leather, never the smooth coloured plastic that taught the material network
+    that velvet is plastic; hard seats of the same label still take any upholstery material."""
+    from tmt.data.assign import is_padded
+    from tmt.shapes import generate_shape
+
+    covers, hard = set(), set()
+    for seed in range(60):
+        shape = generate_shape("chair", seed)
+        padded = [is_padded(p.name) for p in shape.parts]
+        mats = assign_materials("chair", [p.label for p in shape.parts], library, np.random.default_rng(seed), padded)
+        for part, soft, m in zip(shape.parts, padded, mats):
+            if material_group("chair", part.label) == "upholstery":
+                (covers if soft else hard).add(library.specs[m].category)
+    assert covers == {"fabric", "leather"}
+    assert hard - {"fabric", "leather"}  # slab seats and hard back panels: wood and plastic too
+
+
 def test_cli_refuses_an_unknown_family(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "tmt.cli", "data", "build", "--category", "chair", "--shapes", "1",

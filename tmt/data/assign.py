@@ -65,6 +65,11 @@ _MERGES: dict[str, tuple[tuple[str, str, float], ...]] = {
     "bed": (("headboard", "frame", 0.5),),
 }
 
+# A group holding a padded part (a cushion, a sofa's covered body, a padded headboard) is covered in
+# fabric or leather: real cushions are almost never wood or plastic, and a world with smooth,
+# brightly coloured plastic cushions taught the material network that velvet is plastic.
+_PADDED_PRIOR = (0.35, 0.65, 0.0, 0.0, 0.0)
+
 MATERIAL_CATEGORIES = ("leather", "fabric", "wood", "metal", "plastic")
 # Every (category, group) pair, in a fixed order: the material network's part context (tmt.vision.regions).
 MATERIAL_GROUPS = tuple(f"{c}/{group}" for c, rules in _GROUP_RULES.items() for group, _ in rules)
@@ -78,12 +83,21 @@ def material_group(category: str, label: str) -> str:
     return "frame"
 
 
-def assign_materials(category: str, labels: list[str], library, rng: np.random.Generator) -> list[int]:
+def is_padded(part_name: str) -> bool:
+    """The generator names its padded parts ``..._cushion`` (``tmt.shapes.families``)."""
+    return "cushion" in part_name
+
+
+def assign_materials(
+    category: str, labels: list[str], library, rng: np.random.Generator, padded: list[bool] | None = None
+) -> list[int]:
     """A material id for each part label, shared within groups and drawn by the priors.
 
-    ``library`` needs ``by_category(name) -> list of specs with .id``.
+    ``library`` needs ``by_category(name) -> list of specs with .id``. ``padded`` flags the parts that
+    are padded (``is_padded`` of their names): a group with one draws fabric or leather.
     """
     groups = [material_group(category, lab) for lab in labels]
+    padded_groups = {g for g, soft in zip(groups, padded or []) if soft}
     present = sorted(set(groups))
     joined = {g: g for g in present}
     for group, target, p in _MERGES[category]:
@@ -95,7 +109,8 @@ def assign_materials(category: str, labels: list[str], library, rng: np.random.G
         if root in chosen:
             chosen[group] = chosen[root]
             continue
-        probs = np.asarray(_CATEGORY_PRIORS[category][root])
+        soft = root in padded_groups or any(joined[g] == root for g in padded_groups)
+        probs = np.asarray(_PADDED_PRIOR if soft else _CATEGORY_PRIORS[category][root])
         mat_category = MATERIAL_CATEGORIES[int(rng.choice(len(probs), p=probs / probs.sum()))]
         specs = library.by_category(mat_category)
         chosen[root] = chosen[group] = int(specs[int(rng.integers(len(specs)))].id)

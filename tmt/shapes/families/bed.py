@@ -70,7 +70,8 @@ def _headboard(b: Builder, y0: float, y1: float, width: float, z: float, style: 
             up = np.clip((v[:, 1] + h / 2) / h, 0, 1)
             v[:, 1] += b.u(0.05, 0.2) * (1 - (v[:, 0] / (width / 2)) ** 2) * up
             mesh.vertices = v
-    b.add("headboard", f"{FRAME}/headboard", mesh.apply_translation((0, (y0 + y1) / 2, z)))
+    name = "headboard_cushion" if style == "cushion" else "headboard"  # padded: fabric or leather
+    b.add(name, f"{FRAME}/headboard", mesh.apply_translation((0, (y0 + y1) / 2, z)))
 
 
 def _rails(

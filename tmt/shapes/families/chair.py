@@ -36,7 +36,8 @@ def _seat(b: Builder, H: float, W: float, D: float, ts: float, style: str | None
         mesh = P.rounded_box((W, ts, D), b.u(0.003, 0.4 * ts), 3, center=center)
     else:
         mesh = P.cushion((W, ts, D), b.u(0.3, 0.48) * ts, b.u(0.004, 0.015), center=center)
-    b.add("seat_surface", SEAT, mesh)
+    # A name with "cushion" marks a padded part: the world covers it in fabric or leather (tmt.data.assign).
+    b.add("seat_cushion" if style == "cushion" else "seat_surface", SEAT, mesh)
 
 
 def _round_seat(b: Builder, H: float, R: float, ts: float) -> None:
@@ -107,7 +108,7 @@ def _back_panel(b: Builder, bp: _BackPlane, width: float, s0: float, s1: float, 
     else:
         mesh = P.rounded_box((width, h, t), b.u(0.002, 0.45 * t), 3, divisions=(8, 1, 1))
     P.bend(mesh, b.u(0.0, 0.05))
-    b.add("back_surface", BACK, bp.place(mesh, 0.0, (s0 + s1) / 2))
+    b.add("back_cushion" if soft else "back_surface", BACK, bp.place(mesh, 0.0, (s0 + s1) / 2))
 
 
 def _posts(b: Builder, bp: _BackPlane, xs: float, s_top: float, thick: float, style: str) -> None:
@@ -329,7 +330,7 @@ def swivel(b: Builder) -> None:
     if b.chance(0.35):
         hh = b.u(0.12, 0.18)
         head = P.moved(P.cushion((W * 0.6, 0.06, hh), 0.025, 0.01), rot_x=np.pi / 2)
-        b.add("headrest", "chair_head/headrest", bp.place(head, 0, hb + 0.05 + hh / 2))
+        b.add("headrest_cushion", "chair_head/headrest", bp.place(head, 0, hb + 0.05 + hh / 2))
         b.add(
             "head_connector",
             "chair_head/head_connector",
@@ -576,10 +577,10 @@ def armchair(b: Builder) -> None:
             )
             for sx in (-1, 1)
         ]
-        b.add_all("arm", "chair_arm/arm_sofa_style", arms)
+        b.add_all("arm_cushion", "chair_arm/arm_sofa_style", arms)
     base_top = H - tc
     b.add(
-        "seat_base",
+        "seat_base_cushion",
         "chair_seat/seat_frame/seat_holistic_frame",
         P.rounded_box(
             (inner + (0.01 if has_arms else 0.0), base_top - leg_h, D),
@@ -605,7 +606,7 @@ def armchair(b: Builder) -> None:
     b.add_all("seat_cushion", SEAT, cush)
     hb = b.u(0.45, 0.65) if style == "slipper" else b.u(0.3, 0.55)
     b.add(
-        "back_frame",
+        "back_frame_cushion",
         "chair_back/back_frame/back_holistic_frame",
         P.rounded_box(
             (W, H + hb - leg_h, bd * 0.5),
