@@ -108,6 +108,13 @@ SIMPLIFICATIONS = {
             "two degraded copies per view; the renderer's light rigs are unchanged."
         ),
         (
+            "The world it learns from (session 13): the chairs' armchair family holds club armchairs, sofas and "
+            "slipper chairs whose whole covered body is one upholstery group, and every padded part (cushions, a "
+            "sofa's body, padded headboards) is fabric or leather, never the smooth coloured plastic that made "
+            "velvet read as plastic. A region's colour is measured on the object's own pixels at the framed "
+            "photo's 256 px, so a thin leg is not averaged with the white around it."
+        ),
+        (
             "Setting 3's metric stage uses each batch's own triplets (three regions per sampled triplet of A^M) "
             "as B^A rather than searching the batch for every matching triple; L_dis on D over its mean "
             "off-diagonal distance."
