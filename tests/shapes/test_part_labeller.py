@@ -150,9 +150,10 @@ def without_names(src: Path, dst: Path) -> Path:
 
 
 REAL_FILES = [name for name in TRUTH if not name.startswith("_")]
-# Measured with the committed labeller: 35 of 41 scored parts of the seven files (0.85). The misses are
-# parts whose geometry alone is ambiguous (a sofa's pillow fringe read as slats, the lounge chair's
-# leather back cushion as frame and its wooden shell as a seat, a coffee table's top ends as braces).
+# Measured with the committed labeller: 33 of 41 scored parts of the seven files (0.80; 35 with the labeller
+# of session 12, trained before the armchair family held sofas). The misses are parts whose geometry alone is
+# ambiguous (a sofa's pillow fringe and two of the stool's aprons read as slats, the lounge chair's leather back
+# cushion as frame and its wooden shell as a seat, a coffee table's top ends as braces).
 REAL_GROUP_FLOOR = 0.8
 
 
