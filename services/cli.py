@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from tmt.labels import CATEGORIES
+from tmt.shapes.up_axis import UP_AXES
 
 
 def _write_bytes(path: Path, data: bytes) -> None:
@@ -82,7 +83,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--previews", type=Path, default=None, help="directory for preview PNGs")
     p.add_argument("--category", choices=CATEGORIES, default=None, help="default: inferred from the labels")
     p.add_argument(
-        "--up-axis", choices=("auto", "y", "z"), default="auto",
+        "--up-axis", choices=UP_AXES, default="auto",
         help="the shape's up axis (default: glTF's +y unless the part names show +z)",
     )
     p.add_argument("--seed", type=int, default=0)

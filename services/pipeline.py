@@ -35,6 +35,7 @@ from tmt.render.renderer import RenderPart, ShapeRenderer
 from tmt.shapes import Shape, read_glb
 from tmt.shapes.labelling.labeller import INPUT_NAME as LABELLER_INPUT
 from tmt.shapes.labelling.labeller import PartLabeller
+from tmt.vision.crop import resize_mask, resize_rgb
 
 Progress = Callable[[str, float], None]
 
@@ -438,18 +439,3 @@ def assign_from(
     return assign_parts(
         shape.category, parts, exemplar_regions, projection_regions, top_k=top_k, photo_regions=photo_regions
     )
-
-
-def resize_rgb(rgb: np.ndarray, size: int) -> np.ndarray:
-    import cv2
-
-    return rgb if rgb.shape[0] == size else cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
-
-
-def resize_mask(mask: np.ndarray, size: int, keep_values: bool = False) -> np.ndarray:
-    import cv2
-
-    if mask.shape[0] == size:
-        return mask if keep_values else mask > 0
-    out = cv2.resize(mask.astype(np.int16 if keep_values else np.uint8), (size, size), interpolation=cv2.INTER_NEAREST)
-    return out.astype(np.int64) if keep_values else out > 0

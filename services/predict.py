@@ -37,7 +37,7 @@ def region_descriptors(
     context: np.ndarray | None = None,
     object_mask: np.ndarray | None = None,
 ) -> np.ndarray:
-    run = lambda x: list(backbone.run(image=x).values())  # noqa: E731
+    run = lambda x: list(backbone.run(image=x).values())
     return describe_regions(run, rgb, np.stack(region_masks), context, object_mask)
 
 

@@ -97,21 +97,25 @@ def assign_materials(
     are padded (``is_padded`` of their names): a group with one draws fabric or leather.
     """
     groups = [material_group(category, lab) for lab in labels]
-    padded_groups = {g for g, soft in zip(groups, padded or []) if soft}
     present = sorted(set(groups))
     joined = {g: g for g in present}
     for group, target, p in _MERGES[category]:
         if group in joined and target in joined and rng.random() < p:
             joined[group] = target
+    padded_roots = {joined[g] for g, soft in zip(groups, padded or []) if soft}
     chosen: dict[str, int] = {}
     for group in present:
         root = joined[group]
         if root in chosen:
             chosen[group] = chosen[root]
             continue
-        soft = root in padded_groups or any(joined[g] == root for g in padded_groups)
-        probs = np.asarray(_PADDED_PRIOR if soft else _CATEGORY_PRIORS[category][root])
+        probs = np.asarray(_PADDED_PRIOR if root in padded_roots else _CATEGORY_PRIORS[category][root])
         mat_category = MATERIAL_CATEGORIES[int(rng.choice(len(probs), p=probs / probs.sum()))]
         specs = library.by_category(mat_category)
         chosen[root] = chosen[group] = int(specs[int(rng.integers(len(specs)))].id)
     return [chosen[g] for g in groups]
+
+
+def assign_part_materials(category: str, parts, library, rng: np.random.Generator) -> list[int]:
+    """``assign_materials`` for generated parts (``.label``, ``.name``), their padded ones told by name."""
+    return assign_materials(category, [p.label for p in parts], library, rng, [is_padded(p.name) for p in parts])

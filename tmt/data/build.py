@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tmt.data.assign import assign_materials, is_padded
+from tmt.data.assign import assign_part_materials
 from tmt.data.resumable import open_build, run_items, write_json, write_png, write_split
 from tmt.labels import vocabulary
 from tmt.render.backgrounds import composite, sample_background
@@ -73,9 +73,7 @@ def build_shape(config: BuildConfig, index: int, out: Path, renderer: ShapeRende
     write_glb(shape, shape_dir / "shape.glb")
 
     vocab = vocabulary(config.category)
-    labels = [p.label for p in shape.parts]
-    padded = [is_padded(p.name) for p in shape.parts]
-    materials = assign_materials(config.category, labels, library, rng, padded)
+    materials = assign_part_materials(config.category, shape.parts, library, rng)
     assignment = {
         p.name: {
             "label": p.label,

@@ -12,7 +12,6 @@ from tmt.labels import CATEGORIES
 
 def _build(args: argparse.Namespace) -> int:
     from tmt.data.build import BuildConfig, build_dataset, print_progress
-
     from tmt.shapes import family_error
 
     if error := family_error(args.category, args.family):

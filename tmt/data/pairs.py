@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tmt.data.assign import assign_materials, is_padded, material_group
+from tmt.data.assign import assign_part_materials, material_group
 from tmt.data.build import CUTOUT_SHARE
 from tmt.data.resumable import open_build, run_items, write_json, write_png, write_split
 from tmt.errors import InputError
@@ -144,8 +144,8 @@ def build_pair(config: PairsConfig, index: int, out: Path, renderer: ShapeRender
 
     labels_a = [p.label for p in shape_a.parts]
     labels_b = [p.label for p in shape_b.parts]
-    materials_a = assign_materials(category, labels_a, library, rng, [is_padded(p.name) for p in shape_a.parts])
-    own_b = assign_materials(category, labels_b, library, rng, [is_padded(p.name) for p in shape_b.parts])
+    materials_a = assign_part_materials(category, shape_a.parts, library, rng)
+    own_b = assign_part_materials(category, shape_b.parts, library, rng)
     materials_b, how = transfer_materials(category, labels_a, materials_a, labels_b, own_b)
 
     render_size = config.size * config.render_scale

@@ -21,17 +21,11 @@ import numpy as np
 from services.assign import RegionPrediction, assign_parts
 from services.models import OnnxModel
 from services.photo_alignment import align_parts
-from services.pipeline import (
-    EXEMPLAR_PREDICTOR,
-    MIN_REGION_PX,
-    Inference,
-    TransferPipeline,
-    resize_mask,
-    resize_rgb,
-)
+from services.pipeline import EXEMPLAR_PREDICTOR, MIN_REGION_PX, Inference, TransferPipeline
 from services.predict import predict_regions
 from services.preprocess import normalise
 from tmt.labels import vocabulary
+from tmt.vision.crop import resize_mask, resize_rgb
 
 
 def _photo_at(inference: Inference) -> tuple[np.ndarray, np.ndarray, int]:

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tmt.data.assign import assign_materials, is_padded
+from tmt.data.assign import assign_part_materials
 from tmt.data.pairs import target_camera, transfer_materials
 from tmt.labels import CATEGORIES, vocabulary
 from tmt.render.backgrounds import composite, sample_background
@@ -122,8 +122,8 @@ def build_pair(
         [config.seed, _STREAM, 99, CATEGORIES.index(category), GROUPS.index(group), k]
     )
     labels_a, labels_b = [p.label for p in shape_a.parts], [p.label for p in shape_b.parts]
-    materials_a = assign_materials(category, labels_a, library, rng, [is_padded(p.name) for p in shape_a.parts])
-    own_b = assign_materials(category, labels_b, library, rng, [is_padded(p.name) for p in shape_b.parts])
+    materials_a = assign_part_materials(category, shape_a.parts, library, rng)
+    own_b = assign_part_materials(category, shape_b.parts, library, rng)
     materials_b, sources = transfer_materials(category, labels_a, materials_a, labels_b, own_b)
     camera_a = sample_camera(rng, shape_a.bounds())
     camera_b = target_camera(camera_a, shape_a.bounds(), shape_b.bounds())

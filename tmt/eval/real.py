@@ -85,6 +85,8 @@ class RealEvaluator:
         self.shapes_per_photo = shapes_per_photo
         self._pools: dict[str, list[PoolShape]] = {}
         self._family_pools: dict[tuple[str, str], list[PoolShape]] = {}
+        # Both protocols meet the same image on the same shape where an entry names no look-alikes.
+        self._done: dict[tuple[int, str, PoolShape], Transfer] = {}
 
     def close(self) -> None:
         self.pipeline.close()
@@ -182,7 +184,10 @@ class RealEvaluator:
         for n, image in enumerate(manifest.images):
             photo = image.path.read_bytes()
             for shape in self.shapes_for(image, like):
-                transfers.append(self.transfer(image, shape, photo))
+                key = (image.entry, image.name, shape)
+                if key not in self._done:
+                    self._done[key] = self.transfer(image, shape, photo)
+                transfers.append(self._done[key])
             if log:
                 log(f"[{n + 1}/{len(manifest.images)}] {image.name} ({time.perf_counter() - started:.0f} s)")
         return transfers

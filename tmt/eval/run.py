@@ -20,13 +20,7 @@ from PIL import Image
 from services.colour_check import over_white
 from services.models import ModelError, load_model
 from services.oversegment import material_regions
-from services.pipeline import (
-    TransferOptions,
-    TransferPipeline,
-    assign_from,
-    resize_mask,
-    resize_rgb,
-)
+from services.pipeline import TransferOptions, TransferPipeline, assign_from
 from services.predict import predict_regions
 from tmt.eval.baselines import MIN_REGION_PX, align, photoshape, photoshape_plus
 from tmt.eval.benchmark import camera_from
@@ -34,7 +28,7 @@ from tmt.eval.floors import FLOORS, Floors
 from tmt.eval.metrics import lab_distance, part_scores, rig_from_json
 from tmt.labels import vocabulary
 from tmt.render.renderer import RenderPart, ShapeRenderer
-from tmt.vision.crop import crop_resize
+from tmt.vision.crop import crop_resize, resize_mask, resize_rgb
 
 METHODS = ("ours", "photoshape", "photoshape_plus", *FLOORS)
 # Table 1 (synthetic pairs) and Table 2 (translated pairs): name -> model file stem (committed or variant).

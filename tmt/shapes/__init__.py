@@ -50,4 +50,4 @@ def family_error(category: str, family: str | None) -> str | None:
     return f"unknown {category} family {family!r}; choose from {', '.join(FAMILIES[category])}"
 
 
-__all__ = ["FAMILIES", "family_error", "Part", "Shape", "generate_shape", "read_glb", "write_glb"]
+__all__ = ["FAMILIES", "Part", "Shape", "family_error", "generate_shape", "read_glb", "write_glb"]

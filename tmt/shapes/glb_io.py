@@ -747,8 +747,8 @@ def _read(
 
     # Up from the entries' names (a one-mesh file's pieces would share its names): before the pieces and
     # the geometry labels, which then see the shape upright.
-    leaf_hints = [[e.hint.rsplit("/", 1)[-1]] if e.hint else [] for e in entries]
-    up, up_source = detect_up([e.mesh for e in entries], [[*e.names, *h] for e, h in zip(entries, leaf_hints)], up_axis)
+    up_names = [[*e.names, *([e.hint.rsplit("/", 1)[-1]] if e.hint else [])] for e in entries]
+    up, up_source = detect_up([e.mesh for e in entries], up_names, up_axis)
     if up is not None:  # a Z-up file: parts are read upright; the frame lets a writer give back its axes
         for e in entries:
             e.mesh.apply_transform(up)

@@ -59,3 +59,16 @@ def crop_resize(image: np.ndarray, box: CropBox, size: int, *, nearest: bool = F
     window = image[y0 : y0 + box.side, x0 : x0 + box.side]
     interp = cv2.INTER_NEAREST if nearest else (cv2.INTER_AREA if box.side > size else cv2.INTER_LINEAR)
     return cv2.resize(window, (size, size), interpolation=interp)
+
+
+def resize_rgb(rgb: np.ndarray, size: int) -> np.ndarray:
+    """A square image at ``size`` px (area-averaged down, as the networks' inputs are)."""
+    return rgb if rgb.shape[0] == size else cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
+
+
+def resize_mask(mask: np.ndarray, size: int, keep_values: bool = False) -> np.ndarray:
+    """A square mask at ``size`` px, nearest-neighbour: bool, or (``keep_values``) its int64 labels."""
+    if mask.shape[0] == size:
+        return mask if keep_values else mask > 0
+    out = cv2.resize(mask.astype(np.int16 if keep_values else np.uint8), (size, size), interpolation=cv2.INTER_NEAREST)
+    return out.astype(np.int64) if keep_values else out > 0

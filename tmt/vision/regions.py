@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from tmt.data.assign import MATERIAL_GROUPS, material_group
+from tmt.vision.crop import resize_mask
 
 BACKBONE_SIZE = 224
 BACKBONE_MEAN = 0.5  # EfficientNet-Lite's own normalisation: (rgb / 255 - 0.5) / 0.5
@@ -94,15 +95,9 @@ def region_colours(rgb: np.ndarray, masks: np.ndarray, object_mask: np.ndarray |
     not the leg averaged down with the white around it. A region with no object pixel keeps its own.
     """
     size = rgb.shape[0]
-
-    def at_size(mask: np.ndarray) -> np.ndarray:
-        if mask.shape[0] == size:
-            return mask.astype(bool)
-        return cv2.resize(mask.astype(np.uint8), (size, size), interpolation=cv2.INTER_NEAREST) > 0
-
-    regions = np.stack([at_size(m) for m in masks])
+    regions = np.stack([resize_mask(m, size) for m in masks])
     if object_mask is not None:
-        kept = regions & at_size(object_mask)[None]
+        kept = regions & resize_mask(object_mask, size)[None]
         empty = ~kept.reshape(len(kept), -1).any(1)
         kept[empty] = regions[empty]
         regions = kept

@@ -589,7 +589,7 @@ def armchair(b: Builder) -> None:
             center=(0, (leg_h + base_top) / 2, 0),
         ),
     )
-    n_cush = max(1, min(3, int(round(inner / b.u(0.5, 0.75))))) if style == "sofa" else (
+    n_cush = max(1, min(3, round(inner / b.u(0.5, 0.75)))) if style == "sofa" else (
         2 if inner > 0.62 and b.chance(0.6) else 1
     )
     cw = inner / n_cush
