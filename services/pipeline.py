@@ -139,6 +139,14 @@ class TransferPipeline:
         for name in MODEL_NAMES:
             if name not in self._models:
                 self._models[name] = load_model(name, self.models_dir)
+        for name in self._head_backbones():
+            if name not in self._models:
+                self._models[name] = load_model(name, self.models_dir)
+
+    def _head_backbones(self) -> list[str]:
+        """The backbones the material heads' sidecars name (a head fine-tuned with its own top stage names its own)."""
+        names = [self._models[head].sidecar.get("backbone", MATERIAL_BACKBONE) for head in (EXEMPLAR_PREDICTOR, PROJECTION_PREDICTOR)]
+        return [n for n in dict.fromkeys(names) if n not in MODEL_NAMES]
 
     @property
     def pose(self) -> OnnxModel:
@@ -157,7 +165,7 @@ class TransferPipeline:
     @property
     def model_hashes(self) -> dict[str, str]:
         self.load_models()
-        return {name: self._models[name].sha256 for name in MODEL_NAMES}
+        return {name: self._models[name].sha256 for name in (*MODEL_NAMES, *self._head_backbones())}
 
     def renderer(self, size: int) -> ShapeRenderer:
         if size not in self._renderers:
@@ -304,7 +312,7 @@ class TransferPipeline:
     def _predict(self, shape: Shape, prepared, projection, translation, top_k: int):
         """Predictions on both pairs and on the photo regions of the parts P̂_s lacks, then the assignment rule."""
         regions = pair_regions(shape, prepared, projection, translation)
-        backbone = self.model(MATERIAL_BACKBONE)
+        backbone = self.model(self.model(EXEMPLAR_PREDICTOR).sidecar.get("backbone", MATERIAL_BACKBONE))
         photo_labels = [shape.parts[i].label for i in regions.photo_parts]
         on_photo = predict_regions(  # one backbone run for both kinds of photo region
             self.model(EXEMPLAR_PREDICTOR), prepared.rgb, prepared.mask,  # the mask at the photo's size
@@ -312,9 +320,10 @@ class TransferPipeline:
             backbone=backbone, category=shape.category, labels=regions.exemplar_labels + photo_labels,
         )
         n_exemplar = len(regions.exemplar)
+        projection_head = self.model(PROJECTION_PREDICTOR)
         projection_probs = predict_regions(
-            self.model(PROJECTION_PREDICTOR), translation.color, regions.projection_object, regions.projection_masks,
-            backbone=backbone, category=shape.category, labels=regions.projection_labels,
+            projection_head, translation.color, regions.projection_object, regions.projection_masks,
+            backbone=self.model(projection_head.sidecar.get("backbone", MATERIAL_BACKBONE)), category=shape.category, labels=regions.projection_labels,
         )
         assignments = assign_from(
             shape, regions, on_photo[:n_exemplar], projection_probs, top_k, photo_probs=on_photo[n_exemplar:]

@@ -106,7 +106,7 @@ def run(tmp_path_factory, library):
     data = tmp_path_factory.mktemp("mat-head-data")
     build_dataset(BuildConfig("chair", shapes=10, views=2, seed=3, size=128, test_every=5), data, library=library)
     out = tmp_path_factory.mktemp("mat-head-run")
-    metrics = fit_material([data], out, steps=40, feature_config=FeatureConfig(copies=1), workers=1, log=lambda *_: None)
+    metrics = fit_material([data], out, steps=40, feature_config=FeatureConfig(copies=1, keep_maps=True), workers=1, log=lambda *_: None)
     return data, out, metrics
 
 
@@ -158,3 +158,47 @@ def test_export_gives_the_service_a_working_predictor(run, tmp_path):
     region = to_lab(np.array([[[150, 90, 40]]], np.uint8))[0, 0]
     if sidecar["colour_rule"]["sigma"]:
         assert np.linalg.norm(lab[probs[0].argmax()] - region) <= np.linalg.norm(lab[plain[0].argmax()] - region)
+
+
+def test_finetune_trains_the_top_stage_resumes_and_exports_it(run, tmp_path):
+    """The backbone's stride-32 stage fine-tuned with the head, from the maps the descriptors kept."""
+    import onnxruntime as ort
+    import torch
+
+    from training.material.backbone import export_backbone
+    from training.material.finetune import (
+        S32,
+        FinetuneConfig,
+        MapSet,
+        TopStage,
+        evaluate_finetuned,
+        finetune,
+        tuned_features,
+    )
+    from training.material.fit import library_arrays
+
+    _, out, metrics = run
+    D, _ = library_arrays()
+    kept = MapSet.load(out / "features_train.npz")
+    assert kept.maps.shape[1:] == (112, 14, 14) and kept.weights.shape == (len(kept.regions), 49)
+    assert np.allclose(kept.weights.sum(1), 1.0, atol=1e-2) and kept.image.max() < len(kept.maps)
+    logs: list[dict] = []
+    stage, _ = finetune(out, tmp_path, FinetuneConfig(steps=4, images=2, checkpoint_every=2, log_every=1), D, log=logs.append)
+    pretrained = TopStage().state_dict()
+    assert any(not torch.equal(v, pretrained[k]) for k, v in stage.state_dict().items() if v.is_floating_point())
+    # A restarted run goes on from its last checkpoint rather than from the start.
+    logs.clear()
+    finetune(out, tmp_path, FinetuneConfig(steps=6, images=2, checkpoint_every=2, log_every=1), D, log=logs.append)
+    assert next(r["step"] for r in logs if "step" in r) == 4
+    tuned = evaluate_finetuned(out, tmp_path, log=lambda *_: None)
+    assert tuned["with_colour_rule"]["regions"] == metrics["regions"]["test"]
+    # Only the stride-32 columns of a descriptor change.
+    test = MapSet.load(out / "features_test.npz")
+    changed = np.abs(tuned_features(stage, test).x - test.regions.x).max(0) > 1e-3
+    assert changed[S32].any() and not np.delete(changed, np.arange(S32.start, S32.stop)).any()
+    # The exported backbone carries the tuned stage: its stride-32 map is the stage run on its stride-16 map.
+    export_backbone(tmp_path / "tuned.onnx", top_stage=stage)
+    session = ort.InferenceSession(str(tmp_path / "tuned.onnx"), providers=["CPUExecutionProvider"])
+    s16, s32 = session.run(["features_s16", "features_s32"], {"image": np.zeros((1, 3, 224, 224), np.float32)})
+    with torch.no_grad():
+        np.testing.assert_allclose(stage.eval()(torch.from_numpy(s16)).numpy(), s32, atol=1e-3)

@@ -59,18 +59,20 @@ def pool_under_masks(feature_maps: Sequence[np.ndarray], masks: np.ndarray) -> n
     A mask is area-averaged down to each map's grid, so a part a few pixels wide still weighs on the
     cells it touches instead of vanishing.
     """
-    masks = masks.astype(np.float32)
     pooled = []
     for fmap in feature_maps:
         c, h, w = fmap.shape
-        if masks.shape[1] != h:
-            weights = np.stack([cv2.resize(m, (w, h), interpolation=cv2.INTER_AREA) for m in masks])
-        else:
-            weights = masks
-        weights = weights.reshape(len(masks), -1)
-        weights = weights / np.maximum(weights.sum(1, keepdims=True), 1e-6)
-        pooled.append(weights @ fmap.reshape(c, -1).T)
+        pooled.append(mask_weights(masks, h, w) @ fmap.reshape(c, -1).T)
     return np.concatenate(pooled, axis=1).astype(np.float32)
+
+
+def mask_weights(masks: np.ndarray, h: int, w: int) -> np.ndarray:
+    """(R, S, S) masks -> (R, h * w) pooling weights on an (h, w) grid: area-averaged, each row summing to 1."""
+    masks = masks.astype(np.float32)
+    if masks.shape[1:] != (h, w):
+        masks = np.stack([cv2.resize(m, (w, h), interpolation=cv2.INTER_AREA) for m in masks])
+    weights = masks.reshape(len(masks), -1)
+    return weights / np.maximum(weights.sum(1, keepdims=True), 1e-6)
 
 
 def part_context(category: str, labels: Sequence[str | None]) -> np.ndarray:

@@ -21,12 +21,24 @@ def _fit_material(args: argparse.Namespace) -> int:
         args.out,
         settings=tuple(args.settings),
         steps=args.steps,
-        feature_config=FeatureConfig(copies=args.copies, seed=args.seed),
+        feature_config=FeatureConfig(copies=args.copies, seed=args.seed, keep_maps=args.keep_maps),
         workers=args.workers,
         seed=args.seed,
+        head_seed=args.head_seed,
         log=lambda line: print(line, file=sys.stderr, flush=True),
     )
     print(json.dumps({k: summary[k] for k in ("regions", "regions_per_material", "floors", "settings")}, indent=2))
+    return 0
+
+
+def _tune_material(args: argparse.Namespace) -> int:
+    from training.material.finetune import FinetuneConfig, evaluate_finetuned, finetune
+    from training.material.fit import library_arrays
+
+    D, _ = library_arrays()
+    log = lambda record: print(json.dumps(record), file=sys.stderr, flush=True)
+    finetune(args.run, args.out, FinetuneConfig(steps=args.steps, seed=args.seed), D, log=log)
+    print(json.dumps(evaluate_finetuned(args.run, args.out, log=lambda *_: None), indent=2))
     return 0
 
 
@@ -56,7 +68,19 @@ def add_train_parser(train_subparsers: argparse._SubParsersAction) -> None:
     fit.add_argument("--copies", type=_positive, default=2, help="degraded copies of each training view")
     fit.add_argument("--workers", type=_positive, default=2, help="processes computing descriptors")
     fit.add_argument("--seed", type=int, default=0)
+    fit.add_argument("--head-seed", type=int, default=None, help="the heads' seed (default: --seed); the descriptors keep --seed's")
+    fit.add_argument("--keep-maps", action="store_true", help="keep each view's stride-16 map for `tmt train material-tune`")
     fit.set_defaults(func=_fit_material)
+    tune = train_subparsers.add_parser(
+        "material-tune",
+        help="fine-tune the backbone's stride-32 stage with the Setting 3 head (a `tmt train material` run made with "
+        "maps kept; resumes)",
+    )
+    tune.add_argument("--run", required=True, help="the `tmt train material --keep-maps` run directory")
+    tune.add_argument("--out", required=True, help="where the tuned stage, head, rule and metrics go")
+    tune.add_argument("--steps", type=_positive, default=1500)
+    tune.add_argument("--seed", type=int, default=0)
+    tune.set_defaults(func=_tune_material)
 
 
 def add_export_parser(export_subparsers: argparse._SubParsersAction) -> None:

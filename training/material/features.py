@@ -28,12 +28,14 @@ from services.photo import Photo, prepare_photo
 from services.segment import separate_background
 from tmt.materials import CATEGORIES
 from tmt.vision.crop import crop_resize
-from tmt.vision.regions import describe_regions, part_context
+from tmt.vision.regions import describe_regions, mask_weights, part_context
 from training.material.photo_aug import photo_degrade
 
 FRAME = 256  # services.pipeline.FRAME
 REGION_SIZE = 128  # the translation network's size, where the pipeline's regions live
 MIN_PART_PX = 12
+TUNED_INPUT = 2  # the backbone output the fine-tuned stage starts from (stride 16, after block 10)
+TUNED_GRID = (7, 7)  # the stride-32 map's grid at 224 px
 
 
 @dataclass(frozen=True)
@@ -43,6 +45,7 @@ class FeatureConfig:
     separate_share: float = 0.4  # share of background views whose mask comes from separate_background
     pieces_per_label: int = 2
     context: bool = True  # each region's part group in its descriptor (tmt.vision.regions.part_context)
+    keep_maps: bool = False  # also keep each image's stride-16 map and its regions' stride-32 weights (finetune.py)
     seed: int = 0
 
 
@@ -124,11 +127,18 @@ def shape_features(job: tuple[str, str, int, dict]) -> dict:
     config = FeatureConfig(**config_dict)
     shape_dir = Path(shape_dir)
     session = _session(backbone_path)
-    run = lambda x: session.run(None, {"image": x})
+    kept: list[np.ndarray] = []
+
+    def run(x):
+        outputs = session.run(None, {"image": x})
+        if config.keep_maps:
+            kept.append(outputs[TUNED_INPUT][0].astype(np.float16))
+        return outputs
+
     assignment = json.loads((shape_dir / "assignment.json").read_text())
     label_material, paths = label_materials(assignment), label_paths(assignment)
     rng = np.random.default_rng([config.seed, shape_index])
-    rows, materials, kinds = [], [], []
+    rows, materials, kinds, images, weights = [], [], [], [], []
     for color_path in sorted(shape_dir.glob("*_color.png")):
         view = _read_view(shape_dir, color_path.name[: -len("_color.png")])
         if view is None or not view[3].any():
@@ -143,9 +153,15 @@ def shape_features(job: tuple[str, str, int, dict]) -> dict:
                 rows.append(describe_regions(run, framed, np.stack(masks), context, object_mask))
                 materials += mats
                 kinds += kind
+                if config.keep_maps:
+                    images += [len(kept) - 1] * len(masks)
+                    weights.append(mask_weights(np.stack(masks), *TUNED_GRID).astype(np.float16))
     if not rows:
         return {"x": np.zeros((0, 0), np.float16), "material": [], "kind": [], "shape": shape_index}
-    return {"x": np.concatenate(rows).astype(np.float16), "material": materials, "kind": kinds, "shape": shape_index}
+    out = {"x": np.concatenate(rows).astype(np.float16), "material": materials, "kind": kinds, "shape": shape_index}
+    if config.keep_maps:
+        out.update(maps=np.stack(kept), image=images, weights=np.concatenate(weights))
+    return out
 
 
 def build_features(
@@ -173,6 +189,7 @@ def build_features(
     jobs = [(str(d), str(backbone_path), i, asdict(config)) for i, d in enumerate(shape_dirs)]
     started = time.perf_counter()
     xs, materials, kinds, shapes = [], [], [], []
+    maps, images, weights = [], [], []  # config.keep_maps only
     ctx = get_context("fork")
     with ctx.Pool(workers) as pool:
         for n, result in enumerate(pool.imap(shape_features, jobs, chunksize=4), 1):
@@ -181,6 +198,11 @@ def build_features(
                 materials += result["material"]
                 kinds += result["kind"]
                 shapes += [result["shape"]] * len(result["material"])
+                if config.keep_maps:
+                    offset = sum(len(m) for m in maps)
+                    images += [i + offset for i in result["image"]]
+                    maps.append(result["maps"])
+                    weights.append(result["weights"])
             if n % 100 == 0:
                 log(f"features {split}: {n}/{len(jobs)} shapes, {len(materials)} regions, {time.perf_counter() - started:.0f} s")
     material = np.asarray(materials, np.int64)
@@ -193,6 +215,7 @@ def build_features(
         category=np.asarray(categories, np.int64)[material],
         kind=np.asarray(kinds, np.int8),
         shape=np.asarray(shapes, np.int32),
+        **({"maps": np.concatenate(maps), "image": np.asarray(images, np.int32), "weights": np.concatenate(weights)} if config.keep_maps else {}),
         meta=json.dumps({"config": asdict(config), "split": split, "data_dirs": [str(d) for d in data_dirs],
                          "shapes": len(jobs), "seconds": round(time.perf_counter() - started, 1)}),
     )

@@ -124,6 +124,7 @@ def fit_material(
     feature_config: FeatureConfig | None = None,
     workers: int = 2,
     seed: int = 0,
+    head_seed: int | None = None,
     log=print,
 ) -> dict:
     from training.material.backbone import export_backbone
@@ -161,7 +162,7 @@ def fit_material(
         if (run / "model.pt").exists():
             model, _ = load_head(run / "model.pt")
         else:
-            config = HeadTrainConfig(setting=setting, steps=steps, seed=seed)
+            config = HeadTrainConfig(setting=setting, steps=steps, seed=seed if head_seed is None else head_seed)
             model = train_head(train, run, config, D, material_category, log=lambda r: log(record_text(r)))
         rule = tune_rule(model, val, material_category, material_lab, D)
         plain = rule_probs(model, test, material_category, material_lab, 1.0, None).argmax(1)
