@@ -112,7 +112,10 @@ SIMPLIFICATIONS = {
             "slipper chairs whose whole covered body is one upholstery group, and every padded part (cushions, a "
             "sofa's body, padded headboards) is fabric or leather, never the smooth coloured plastic that made "
             "velvet read as plastic. A region's colour is measured on the object's own pixels at the framed "
-            "photo's 256 px, so a thin leg is not averaged with the white around it."
+            "photo's 256 px, so a thin leg is not averaged with the white around it. Session 14: a fabric's "
+            "threads vary in brightness by 0.75-3 %, not 3-12 %, so knits and twills render as smooth cloth "
+            "rather than pin-stripes and checks. The shipped head is seed 1 of three trained on the same "
+            "descriptors (`--head-seed 1`), the best of them on the real-photo development set."
         ),
         (
             "Setting 3's metric stage uses each batch's own triplets (three regions per sampled triplet of A^M) "

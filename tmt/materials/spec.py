@@ -207,9 +207,11 @@ def _fabric(rng: np.random.Generator, family: str) -> tuple[str, float, dict, di
         "threads": threads,  # thread (or stitch) count per tile, divisible by the weave period
         "twill": int(rng.choice([3, 4])),
         "band": int(rng.choice([3, 6])),  # herringbone: columns per zig/zag
-        "thread_var": float(rng.uniform(0.03, 0.12)),
+        # Yarn of one dye lot: a thread's brightness varies by a few per cent at most. More drew stripes and
+        # plaids at render scale that real upholstery does not show, so smooth real fabric read as plastic.
+        "thread_var": float(rng.uniform(0.03, 0.12)) * 0.25,
         "fuzz": float(rng.uniform(0.1, 0.5)),
-        "slub": float(rng.uniform(0.0, 0.6)) if family == "plain" else 0.0,
+        "slub": float(rng.uniform(0.0, 0.6)) * 0.5 if family == "plain" else 0.0,
         "roughness": float(rng.uniform(0.78, 0.98)),
         "bump": float(rng.uniform(0.004, 0.008)) * (0.5 if family == "velvet" else 1.0),
     }
