@@ -227,3 +227,32 @@ def test_parts_shared_with_the_exemplar_get_its_material_category(pipeline, libr
     print(f"shared parts with the exemplar's category: {hits}/{total}; commonest-category guess: {prior:.2f}")
     assert hits / total >= SHARED_CATEGORY_FLOOR, f"{hits}/{total} shared parts got the exemplar's category"
     assert hits / total >= prior
+
+
+def test_a_head_that_names_its_own_backbone_gets_it(tmp_path, library):
+    """A material head whose sidecar names another backbone (a top stage fine-tuned with it) is run on that
+    backbone: the service loads it, reports its hash, and refuses to start without it."""
+    from services.models import ModelError
+
+    for path in (REPO / "models").iterdir():
+        (tmp_path / path.name).symlink_to(path)
+    for suffix in (".onnx", ".json"):  # a stand-in for a tuned backbone: the same graph under another name
+        (tmp_path / f"material_backbone_tuned{suffix}").symlink_to(REPO / "models" / f"material_backbone{suffix}")
+    head = json.loads((REPO / "models" / "material.json").read_text())
+    (tmp_path / "material.json").unlink()
+    (tmp_path / "material.json").write_text(json.dumps({**head, "backbone": "material_backbone_tuned"}))
+    pipeline = TransferPipeline(tmp_path, library=library)
+    try:
+        assert pipeline.model_hashes["material_backbone_tuned"] == pipeline.model_hashes["material_backbone"]
+        result = pipeline.run(SAMPLES / "exemplar.jpg", SAMPLES / "chair.glb", TransferOptions(previews=False))
+        committed = TransferPipeline(library=library)
+        try:
+            expected = committed.run(SAMPLES / "exemplar.jpg", SAMPLES / "chair.glb", TransferOptions(previews=False))
+        finally:
+            committed.close()
+        assert [p["material_id"] for p in result.report["parts"]] == [p["material_id"] for p in expected.report["parts"]]
+    finally:
+        pipeline.close()
+    (tmp_path / "material_backbone_tuned.onnx").unlink()
+    with pytest.raises(ModelError, match="material_backbone_tuned.onnx is missing"):
+        TransferPipeline(tmp_path, library=library).load_models()
