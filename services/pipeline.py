@@ -145,8 +145,11 @@ class TransferPipeline:
 
     def _head_backbones(self) -> list[str]:
         """The backbones the material heads' sidecars name (a head fine-tuned with its own top stage names its own)."""
-        names = [self._models[head].sidecar.get("backbone", MATERIAL_BACKBONE) for head in (EXEMPLAR_PREDICTOR, PROJECTION_PREDICTOR)]
+        names = [self._backbone_name(head) for head in (EXEMPLAR_PREDICTOR, PROJECTION_PREDICTOR)]
         return [n for n in dict.fromkeys(names) if n not in MODEL_NAMES]
+
+    def _backbone_name(self, head: str) -> str:
+        return self._models[head].sidecar.get("backbone", MATERIAL_BACKBONE)
 
     @property
     def pose(self) -> OnnxModel:
@@ -312,7 +315,7 @@ class TransferPipeline:
     def _predict(self, shape: Shape, prepared, projection, translation, top_k: int):
         """Predictions on both pairs and on the photo regions of the parts P̂_s lacks, then the assignment rule."""
         regions = pair_regions(shape, prepared, projection, translation)
-        backbone = self.model(self.model(EXEMPLAR_PREDICTOR).sidecar.get("backbone", MATERIAL_BACKBONE))
+        backbone = self.model(self._backbone_name(EXEMPLAR_PREDICTOR))
         photo_labels = [shape.parts[i].label for i in regions.photo_parts]
         on_photo = predict_regions(  # one backbone run for both kinds of photo region
             self.model(EXEMPLAR_PREDICTOR), prepared.rgb, prepared.mask,  # the mask at the photo's size
@@ -320,10 +323,9 @@ class TransferPipeline:
             backbone=backbone, category=shape.category, labels=regions.exemplar_labels + photo_labels,
         )
         n_exemplar = len(regions.exemplar)
-        projection_head = self.model(PROJECTION_PREDICTOR)
         projection_probs = predict_regions(
-            projection_head, translation.color, regions.projection_object, regions.projection_masks,
-            backbone=self.model(projection_head.sidecar.get("backbone", MATERIAL_BACKBONE)), category=shape.category, labels=regions.projection_labels,
+            self.model(PROJECTION_PREDICTOR), translation.color, regions.projection_object, regions.projection_masks,
+            backbone=self.model(self._backbone_name(PROJECTION_PREDICTOR)), category=shape.category, labels=regions.projection_labels,
         )
         assignments = assign_from(
             shape, regions, on_photo[:n_exemplar], projection_probs, top_k, photo_probs=on_photo[n_exemplar:]

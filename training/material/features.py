@@ -28,14 +28,14 @@ from services.photo import Photo, prepare_photo
 from services.segment import separate_background
 from tmt.materials import CATEGORIES
 from tmt.vision.crop import crop_resize
-from tmt.vision.regions import describe_regions, mask_weights, part_context
+from tmt.vision.regions import BACKBONE_SIZE, describe_regions, mask_weights, part_context
 from training.material.photo_aug import photo_degrade
 
 FRAME = 256  # services.pipeline.FRAME
 REGION_SIZE = 128  # the translation network's size, where the pipeline's regions live
 MIN_PART_PX = 12
 TUNED_INPUT = 2  # the backbone output the fine-tuned stage starts from (stride 16, after block 10)
-TUNED_GRID = (7, 7)  # the stride-32 map's grid at 224 px
+TUNED_GRID = (BACKBONE_SIZE // 32,) * 2  # the stride-32 map's grid
 
 
 @dataclass(frozen=True)
@@ -190,6 +190,7 @@ def build_features(
     started = time.perf_counter()
     xs, materials, kinds, shapes = [], [], [], []
     maps, images, weights = [], [], []  # config.keep_maps only
+    n_maps = 0
     ctx = get_context("fork")
     with ctx.Pool(workers) as pool:
         for n, result in enumerate(pool.imap(shape_features, jobs, chunksize=4), 1):
@@ -199,9 +200,9 @@ def build_features(
                 kinds += result["kind"]
                 shapes += [result["shape"]] * len(result["material"])
                 if config.keep_maps:
-                    offset = sum(len(m) for m in maps)
-                    images += [i + offset for i in result["image"]]
+                    images += [i + n_maps for i in result["image"]]
                     maps.append(result["maps"])
+                    n_maps += len(result["maps"])
                     weights.append(result["weights"])
             if n % 100 == 0:
                 log(f"features {split}: {n}/{len(jobs)} shapes, {len(materials)} regions, {time.perf_counter() - started:.0f} s")

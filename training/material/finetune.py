@@ -14,7 +14,6 @@ the tuned stage and head go to ``out_dir/model.pt``, with checkpoints a restarte
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -26,7 +25,7 @@ from torch import nn
 from tmt.vision.regions import POOLED_CHANNELS
 from training.common import load_checkpoint, save_checkpoint, start_run, write_json
 from training.material.backbone import TAPS, pretrained_efficientnet
-from training.material.head import FeatureSet, MaterialHead, load_head
+from training.material.head import FeatureSet, MaterialHead, cosine_lr, load_head
 from training.material.losses import LossWeights, class_loss, normalised_distances
 
 S32 = slice(POOLED_CHANNELS - 320, POOLED_CHANNELS)  # the stride-32 map's pooled channels in a descriptor
@@ -85,10 +84,8 @@ class MapSet:
 
     def split_by_shape(self, every: int = 10) -> tuple[MapSet, MapSet]:
         """(train, validation) as ``FeatureSet.split_by_shape``: every ``every``-th shape held out."""
-        val = self.regions.shape % every == every - 1
-        if not val.any():  # a build too small to hold shapes out: validate on the training regions
-            return self, self
-        return self.subset(~val), self.subset(val)
+        val = self.regions.held_out(every)
+        return (self, self) if val is None else (self.subset(~val), self.subset(val))
 
     def by_image(self) -> dict[int, np.ndarray]:
         order = np.argsort(self.image, kind="stable")
@@ -149,9 +146,8 @@ def finetune(run_dir: str | Path, out_dir: str | Path, config: FinetuneConfig, D
         stage.train()
         head.train()
         head.noise = 0.1
-        scale = 0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * step / config.steps))
         for group, base in zip(optimizer.param_groups, (config.stage_lr, config.head_lr)):
-            group["lr"] = base * scale
+            group["lr"] = cosine_lr(step, 0, config.steps, base)
         batch = rng.choice(images, size=config.images, replace=False)
         rows, x = tuned_rows(stage, train, batch, rows_of)
         cat, mat, _ = head(x)

@@ -116,18 +116,23 @@ class FeatureSet:
             self.x[keep], self.material[keep], self.category[keep], self.shape[keep], self.kind[keep], self.meta
         )
 
+    def held_out(self, every: int = 10) -> np.ndarray | None:
+        """The regions of every ``every``-th shape (validation: unseen shapes); None when a build is too small
+        to hold shapes out, and validation uses the training regions."""
+        val = self.shape % every == every - 1
+        return val if val.any() else None
+
     def split_by_shape(self, every: int = 10) -> tuple[FeatureSet, FeatureSet]:
         """(train, validation): every ``every``-th shape is held out, so validation has unseen shapes."""
-        val = self.shape % every == every - 1
-        if not val.any():  # a build too small to hold shapes out: validate on the training regions
-            return self, self
-        return self.subset(~val), self.subset(val)
+        val = self.held_out(every)
+        return (self, self) if val is None else (self.subset(~val), self.subset(val))
 
     def __len__(self) -> int:
         return len(self.material)
 
 
-def _lr(config: HeadTrainConfig, step: int, start: int, end: int, base: float) -> float:
+def cosine_lr(step: int, start: int, end: int, base: float) -> float:
+    """Cosine decay from ``base`` at ``start`` to 5 % of it at ``end``."""
     t = (step - start) / max(end - start, 1)
     return base * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * t)))
 
@@ -178,10 +183,10 @@ def train_head(
         if metric:
             chosen = triplets[rng.integers(0, len(triplets), size=config.metric_batch_size // 3)].reshape(-1)
             idx = torch.from_numpy(np.array([rng.choice(by_material[int(m)]) for m in chosen]))
-            lr = _lr(config, step, 0, n_metric, config.metric_lr)
+            lr = cosine_lr(step, 0, n_metric, config.metric_lr)
         else:
             idx = torch.from_numpy(rng.integers(0, len(train_set), size=config.batch_size))
-            lr = _lr(config, step, n_metric, config.steps, config.class_lr)
+            lr = cosine_lr(step, n_metric, config.steps, config.class_lr)
         for group in optimizer.param_groups:
             group["lr"] = lr
         cat_logits, mat_logits, embedding = model(x_all[idx])
