@@ -64,7 +64,8 @@ def test_library_cache_round_trip(tmp_path, monkeypatch):
     first = lib.maps(440)
     files = sorted(p.name for p in lib.maps_dir.iterdir())
     assert files == ["440_base.png", "440_mr.png", "440_normal.png"]
-    again = lib.maps(440)  # now from disk
+    assert lib.maps(440) is first  # decoded once, then kept in memory
+    again = load_library(map_size=32).maps(440)  # a fresh library reads it from disk
     for name in ("base_color", "metallic_roughness", "normal"):
         np.testing.assert_array_equal(getattr(first, name), getattr(again, name))
     assert lib.maps_dir.name == f"{lib.spec_sha[:12]}_32"

@@ -7,7 +7,18 @@ import pytest
 
 from tmt.labels import vocabulary
 from tmt.shapes import FAMILIES, generate_shape, write_glb
-from tmt.shapes.primitives import cushion, fillet, lathe, rect_profile, ring, rounded_box, sweep, tube
+from tmt.shapes.primitives import (
+    cached_shading_normals,
+    cushion,
+    fillet,
+    lathe,
+    rect_profile,
+    ring,
+    rounded_box,
+    shading_normals,
+    sweep,
+    tube,
+)
 from tmt.shapes.uv import box_project_uv
 
 CASES = [(cat, fam) for cat, fams in FAMILIES.items() for fam in fams]
@@ -121,3 +132,14 @@ def test_box_volume_and_uv():
     assert len(proj.faces) == len(box.faces)
     # metres: u spans the 0.5 m length, v at most the 0.2 m height (sides keep +Y as v)
     assert np.allclose(np.ptp(proj.visual.uv, axis=0), [0.5, 0.2])
+
+
+def test_shading_normals_are_kept_while_the_mesh_is_unchanged():
+    """A job renders the same parts several times; their normals are computed once, and again when the mesh moves."""
+    mesh = rounded_box((0.5, 0.2, 0.1))
+    first = cached_shading_normals(mesh)
+    np.testing.assert_array_equal(first, shading_normals(mesh))
+    first[:] = 0  # a caller's copy: the kept normals are not touched
+    np.testing.assert_array_equal(cached_shading_normals(mesh), shading_normals(mesh))
+    mesh.vertices = mesh.vertices @ np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # turned 90 degrees
+    np.testing.assert_allclose(cached_shading_normals(mesh), shading_normals(mesh))

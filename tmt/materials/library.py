@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import os
 import tempfile
+import threading
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from pathlib import Path
 
@@ -18,6 +20,10 @@ __all__ = ["DISTANCES_PATH", "Library", "StaleDistancesError", "default_cache_di
 
 DISTANCES_PATH = Path(__file__).parent / "data" / "distances.npz"
 _MAP_KEYS = (("base", "base_color"), ("mr", "metallic_roughness"), ("normal", "normal"))
+# Decoded maps of the materials used last, kept in memory: decoding a material's three PNGs costs several
+# milliseconds, and a job renders its materials more than once, the next job mostly the same ones.
+# 64 materials at 256 px are 38 MB.
+RECENT_MAPS = 64
 
 Progress = Callable[[str, float], None]
 
@@ -64,6 +70,8 @@ class Library:
         self.map_size = int(map_size)
         self.cache_dir = Path(cache_dir)
         self.maps_dir = self.cache_dir / "materials" / f"{spec_sha[:12]}_{self.map_size}"
+        self._recent: OrderedDict[int, MaterialMaps] = OrderedDict()
+        self._recent_lock = threading.Lock()
 
     def __len__(self) -> int:
         return len(self.specs)
@@ -91,20 +99,30 @@ class Library:
         return MaterialMaps(*arrays)
 
     def maps(self, material_id: int) -> MaterialMaps:
-        """Maps of one material: from the disk cache, synthesised and cached on a miss.
+        """Maps of one material: from memory (the ``RECENT_MAPS`` used last), else the disk cache, else
+        synthesised and written to the cache.
 
         Returns
         -------
         MaterialMaps
-            ``(map_size, map_size, 3) uint8`` arrays.
+            ``(map_size, map_size, 3) uint8`` arrays, read-only (shared between callers).
         """
-        cached = self._load(material_id)
-        if cached is not None:
-            return cached
-        maps = synthesize(self.specs[material_id], self.map_size)
-        self.maps_dir.mkdir(parents=True, exist_ok=True)
-        for path, (_, attr) in zip(self.map_paths(material_id), _MAP_KEYS):
-            _write_png_atomic(path, getattr(maps, attr))
+        with self._recent_lock:
+            if material_id in self._recent:
+                self._recent.move_to_end(material_id)
+                return self._recent[material_id]
+        maps = self._load(material_id)
+        if maps is None:
+            maps = synthesize(self.specs[material_id], self.map_size)
+            self.maps_dir.mkdir(parents=True, exist_ok=True)
+            for path, (_, attr) in zip(self.map_paths(material_id), _MAP_KEYS):
+                _write_png_atomic(path, getattr(maps, attr))
+        for array in (maps.base_color, maps.metallic_roughness, maps.normal):
+            array.setflags(write=False)  # shared by every caller now
+        with self._recent_lock:
+            self._recent[material_id] = maps
+            if len(self._recent) > RECENT_MAPS:
+                self._recent.popitem(last=False)
         return maps
 
     def build(self, progress: Progress | None = None) -> dict:

@@ -51,11 +51,11 @@ _DEFAULT_MATERIAL = {"baseColorFactor": (0.7, 0.7, 0.7, 1.0), "metallicFactor": 
 
 def _metric_uv_mesh(mesh: trimesh.Trimesh, tile_size_m: float) -> trimesh.Trimesh:
     """A copy of ``mesh`` whose UVs are divided by the tile size, since pyrender has no texture transform."""
-    from tmt.shapes.primitives import shading_normals
+    from tmt.shapes.primitives import cached_shading_normals
 
     uv = getattr(mesh.visual, "uv", None)
     # Smooth across UV-seam duplicates but keep creases: trimesh's own normals show the seams.
-    normals = shading_normals(mesh)
+    normals = cached_shading_normals(mesh)
     copy = trimesh.Trimesh(vertices=mesh.vertices, faces=mesh.faces, vertex_normals=normals, process=False)
     if uv is not None:
         copy.visual = trimesh.visual.TextureVisuals(uv=np.asarray(uv, dtype=np.float64) / tile_size_m)

@@ -12,6 +12,7 @@ around +Y starting at y=0; ``sweep`` follows the given path.
 from __future__ import annotations
 
 import itertools
+import weakref
 
 import numpy as np
 import trimesh
@@ -64,6 +65,19 @@ def merge(meshes: list[trimesh.Trimesh]) -> trimesh.Trimesh:
     f = np.concatenate([m.faces + o for m, o in zip(meshes, offs)])
     uv = np.concatenate([m.visual.uv for m in meshes])
     return trimesh.Trimesh(v, f, visual=TextureVisuals(uv=uv), process=False)
+
+
+# Normals of the meshes a job is rendering: it draws the same parts several times (the semantic projection,
+# the colour check, the previews). Keyed weakly by the mesh, whose hash follows its vertices and faces.
+_SHADING_NORMALS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def cached_shading_normals(mesh: trimesh.Trimesh) -> np.ndarray:
+    """``shading_normals(mesh)``, computed once while the mesh lives unchanged (a copy each call)."""
+    normals = _SHADING_NORMALS.get(mesh)
+    if normals is None:
+        normals = _SHADING_NORMALS[mesh] = shading_normals(mesh)
+    return normals.copy()
 
 
 def shading_normals(mesh: trimesh.Trimesh, crease_deg: float = 40.0) -> np.ndarray:
