@@ -53,6 +53,16 @@ def _weighted(regions: list[RegionPrediction]) -> np.ndarray:
     return (probs * areas[:, None]).sum(0) / areas.sum()
 
 
+def _best_material(probs: np.ndarray, material_category: np.ndarray | None) -> int:
+    """The most probable material, within the most probable category when categories are given: legs whose
+    probability is 0.65 wood, spread over many woods, and 0.28 one cast iron are wood."""
+    if material_category is None:
+        return int(np.argmax(probs))
+    totals = np.bincount(material_category, weights=probs)
+    within = np.where(material_category == int(np.argmax(totals)), probs, -1.0)
+    return int(np.argmax(within))
+
+
 def assign_parts(
     category: str,
     parts: list[tuple[str, str]],
@@ -61,6 +71,7 @@ def assign_parts(
     *,
     top_k: int = 3,
     photo_regions: dict[int, list[RegionPrediction]] | None = None,
+    material_category: np.ndarray | None = None,
 ) -> list[PartAssignment]:
     """Choose a material for every part.
 
@@ -71,6 +82,8 @@ def assign_parts(
     projection_regions : part index -> predictions on the projection pair for that part's mask.
     photo_regions : part index -> predictions on the photo region the part covers at the estimated pose
         (pooled over the parts of each label).
+    material_category : (M,) each material's category index. Given, a part takes the most probable
+        category first (its materials' summed probability), then that category's best material.
     """
     # The photo regions pooled by label, as P̂_s's are: parts of one label (four legs) keep one material.
     photo_regions = photo_regions or {}
@@ -111,15 +124,16 @@ def assign_parts(
         donor = inherited.get(index)
         entry = chosen[index] or (chosen[donor] if donor is not None else fallback)
         probs, source = entry
-        ranked = np.argsort(-probs, kind="stable")[: top_k + 1]
+        best = _best_material(probs, material_category)
+        ranked = [m for m in np.argsort(-probs, kind="stable")[: top_k + 1] if m != best][:top_k]
         out.append(
             PartAssignment(
                 name=name,
                 label=label,
-                material_id=int(ranked[0]),
-                confidence=float(probs[ranked[0]]),
+                material_id=best,
+                confidence=float(probs[best]),
                 source=source,
-                alternatives=[(int(m), float(probs[m])) for m in ranked[1:]],
+                alternatives=[(int(m), float(probs[m])) for m in ranked],
                 probs=probs,
                 inherited_from=parts[donor][0] if donor is not None and chosen[index] is None else None,
             )

@@ -28,6 +28,7 @@ from services.predict import predict_regions
 from services.previews import render_previews
 from services.projection import Projection, render_parts, semantic_projection
 from services.translation import Translation, translate
+from tmt.data.assign import MATERIAL_CATEGORIES
 from tmt.errors import InputError
 from tmt.labels import CATEGORIES, vocabulary
 from tmt.render.camera import Camera
@@ -129,6 +130,7 @@ class TransferPipeline:
         from tmt.materials import load_library
 
         self.library = library or load_library()
+        self.material_category = np.array([MATERIAL_CATEGORIES.index(s.category) for s in self.library.specs])
         self.models_dir = models_dir
         self._models: dict[str, OnnxModel] = {}
         self._renderers: dict[int, ShapeRenderer] = {}
@@ -328,7 +330,8 @@ class TransferPipeline:
             backbone=self.model(self._backbone_name(PROJECTION_PREDICTOR)), category=shape.category, labels=regions.projection_labels,
         )
         assignments = assign_from(
-            shape, regions, on_photo[:n_exemplar], projection_probs, top_k, photo_probs=on_photo[n_exemplar:]
+            shape, regions, on_photo[:n_exemplar], projection_probs, top_k, photo_probs=on_photo[n_exemplar:],
+            material_category=self.material_category,
         )
         return assignments, regions
 
@@ -431,7 +434,8 @@ def pair_regions(shape: Shape, prepared, projection, translation) -> PairRegions
 
 
 def assign_from(
-    shape: Shape, regions: PairRegions, exemplar_probs, projection_probs, top_k: int, photo_probs=None
+    shape: Shape, regions: PairRegions, exemplar_probs, projection_probs, top_k: int, photo_probs=None,
+    material_category=None,
 ) -> list[PartAssignment]:
     """The assignment rule on the per-region probabilities (any predictor's: the evaluation's floors too)."""
     vocab = vocabulary(shape.category)
@@ -448,5 +452,6 @@ def assign_from(
     }
     parts = [(p.name, p.label) for p in shape.parts]
     return assign_parts(
-        shape.category, parts, exemplar_regions, projection_regions, top_k=top_k, photo_regions=photo_regions
+        shape.category, parts, exemplar_regions, projection_regions, top_k=top_k, photo_regions=photo_regions,
+        material_category=material_category,
     )

@@ -114,8 +114,10 @@ SIMPLIFICATIONS = {
             "velvet read as plastic. A region's colour is measured on the object's own pixels at the framed "
             "photo's 256 px, so a thin leg is not averaged with the white around it. Session 14: a fabric's "
             "threads vary in brightness by 0.75-3 %, not 3-12 %, so knits and twills render as smooth cloth "
-            "rather than pin-stripes and checks. The shipped head is seed 1 of three trained on the same "
-            "descriptors (`--head-seed 1`), the best of them on the real-photo development set."
+            "rather than pin-stripes and checks. Session 15: fabrics run from black to vivid (value 0.06-0.92, "
+            "saturation to 0.8, velvet 0.9) and 55 % of plastics are white, grey or black (was 35 %), so a vivid "
+            "smooth region is no longer plastic as often as fabric. The shipped head is the default recipe's "
+            "(seed 0); the service takes each part's most probable category, then that category's best material."
         ),
         (
             "Setting 3's metric stage uses each batch's own triplets (three regions per sampled triplet of A^M) "

@@ -181,13 +181,15 @@ _FABRIC_FAMILIES = {"plain": 5, "twill": 4, "herringbone": 2, "knit": 3, "boucle
 
 
 def _fabric_colour(rng: np.random.Generator, family: str) -> list[float]:
+    # Upholstery comes from black to off-white and in bright velvets; a world whose fabrics stopped at
+    # mid saturation and brightness left a black velvet sofa to leather and an orange one to plastic.
     kind = rng.uniform()
-    if kind < 0.3:  # neutrals: greys, oatmeal, charcoal, cream
-        return _hsv(rng.uniform(0.05, 0.12), rng.uniform(0.0, 0.18), rng.uniform(0.25, 0.85))
-    if kind < 0.55:  # blues (denim, navy, slate)
-        return _hsv(rng.uniform(0.55, 0.66), rng.uniform(0.25, 0.6), rng.uniform(0.25, 0.7))
-    sat = (0.45, 0.8) if family == "velvet" else (0.25, 0.65)
-    return _hsv(rng.uniform(0, 1), rng.uniform(*sat), rng.uniform(0.25, 0.75))
+    if kind < 0.3:  # neutrals: black, charcoal, greys, oatmeal, cream, off-white
+        return _hsv(rng.uniform(0.05, 0.12), rng.uniform(0.0, 0.18), rng.uniform(0.06, 0.9))
+    if kind < 0.45:  # blues (denim, navy, slate)
+        return _hsv(rng.uniform(0.55, 0.66), rng.uniform(0.25, 0.7), rng.uniform(0.15, 0.75))
+    sat = (0.45, 0.9) if family == "velvet" else (0.25, 0.8)
+    return _hsv(rng.uniform(0, 1), rng.uniform(*sat), rng.uniform(0.2, 0.92))
 
 
 def _fabric(rng: np.random.Generator, family: str) -> tuple[str, float, dict, dict | None]:
@@ -379,7 +381,9 @@ _PLASTIC_FAMILIES = {"matte": 3, "glossy": 3, "stipple": 3, "speckled": 1}
 
 def _plastic(rng: np.random.Generator, family: str) -> tuple[str, float, dict, dict | None]:
     kind = rng.uniform()
-    if kind < 0.35:  # white / grey / black
+    # Plastic furniture is mostly white, grey or black; with half of the world's plastics in bright colours,
+    # a bright smooth region read as plastic more often than as fabric, and orange velvet came back plastic.
+    if kind < 0.55:  # white / grey / black
         color = _hsv(
             rng.uniform(0, 1),
             rng.uniform(0, 0.06),
