@@ -24,11 +24,10 @@ from services.oversegment import material_regions, superpixels
 from services.photo import PreparedPhoto, load_photo, prepare_photo, separate_object_with_source
 from services.photo_alignment import align_parts
 from services.pose import PoseEstimate, estimate_pose
-from services.predict import predict_regions
+from services.predict import head_arrays, predict_regions
 from services.previews import render_previews
 from services.projection import Projection, render_parts, semantic_projection
 from services.translation import Translation, translate
-from tmt.data.assign import MATERIAL_CATEGORIES
 from tmt.errors import InputError
 from tmt.labels import CATEGORIES, vocabulary
 from tmt.render.camera import Camera
@@ -130,7 +129,6 @@ class TransferPipeline:
         from tmt.materials import load_library
 
         self.library = library or load_library()
-        self.material_category = np.array([MATERIAL_CATEGORIES.index(s.category) for s in self.library.specs])
         self.models_dir = models_dir
         self._models: dict[str, OnnxModel] = {}
         self._renderers: dict[int, ShapeRenderer] = {}
@@ -331,7 +329,7 @@ class TransferPipeline:
         )
         assignments = assign_from(
             shape, regions, on_photo[:n_exemplar], projection_probs, top_k, photo_probs=on_photo[n_exemplar:],
-            material_category=self.material_category,
+            material_category=head_arrays(self.model(EXEMPLAR_PREDICTOR))[0],
         )
         return assignments, regions
 
