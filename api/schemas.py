@@ -25,6 +25,9 @@ class TransferCreate(BaseModel):
     seed: int = Field(0, ge=0, le=2**31 - 1)
     previews: bool = True
     preview_size: int = Field(256, ge=64, le=1024)
+    match_colour: bool = Field(
+        True, description="tint each chosen material to the photo's colour; false keeps the library's own colours"
+    )
     callback_url: HttpUrl | None = Field(None, description="POSTed the job JSON when it ends (HMAC-signed)")
 
 

@@ -8,10 +8,12 @@ Layout (glTF 2.0, one scene):
   the input's own units (``Shape.frame`` undone);
 * one triangle primitive per part: POSITION, NORMAL, TANGENT, TEXCOORD_0 in metres (stored as
   ``t = 1 - v`` like :mod:`tmt.shapes.glb_io`), indices;
-* one material per distinct library material (chosen or alternative), named after it, with base colour,
-  metallic-roughness and normal textures (PNG, embedded once each) tiled at the material's physical size
+* one material per distinct library material and tint (chosen or alternative), named after the library
+  material, with base colour, metallic-roughness and normal textures (PNG, embedded once each; a tinted
+  material has its own base colour map and shares the other two) tiled at the material's physical size
   by ``KHR_texture_transform`` (``scale = 1 / tile_size_m``), ``KHR_materials_sheen`` for fabrics and
-  ``KHR_materials_clearcoat`` where the spec has a clear coat, ``extras = {"material_id", "category"}``;
+  ``KHR_materials_clearcoat`` where the spec has a clear coat, ``extras = {"material_id", "category"}``
+  and ``"tint"`` (the linear-RGB gain on the library's base colour, ``tmt.materials.tint``) when tinted;
 * ``KHR_materials_variants``: first the rank variants, variant ``k`` being every part's rank-``k``
   material (0 = the chosen one, which is also each primitive's default ``material``); then, with
   ``part_variants``, one variant per part and ranked material, named ``"<part>: <material name>"``
@@ -39,6 +41,7 @@ from PIL import Image
 from export.glb import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, GlbBuilder
 from export.tangents import vertex_tangents
 from tmt.materials import Library, MaterialSpec
+from tmt.materials.tint import Tint, tinted_base_color
 from tmt.shapes.model import Part, Shape
 from tmt.shapes.primitives import shading_normals
 from tmt.shapes.uv import box_project_uv, has_uv
@@ -55,22 +58,30 @@ __all__ = [
 # REPEAT wrapping (the glTF default, written out for readers that want it explicit) with mipmaps.
 SAMPLER = {"magFilter": 9729, "minFilter": 9987, "wrapS": 10497, "wrapT": 10497}
 PNG_COMPRESS_LEVEL = 1  # zlib level: ~2x faster than the default (6) for ~10 % larger maps
+MAP_KINDS = ("base_color", "metallic_roughness", "normal")
 PNG_CACHE_SIZE = 128  # materials (3 PNGs each, ~0.25 MB for 256² maps): ~30 MB at most
 
 _png_cache: OrderedDict[tuple[str, int, int], tuple[bytes, bytes, bytes]] = OrderedDict()
+_tinted_cache: OrderedDict[tuple, bytes] = OrderedDict()  # tinted base colour maps
 _png_lock = threading.Lock()
 
 
 @dataclass
 class PartMaterials:
-    """A part's chosen library material and its ranked alternatives (best first)."""
+    """A part's chosen library material and its ranked alternatives (best first), each in its tint."""
 
     material_id: int
     alternatives: list[int] = field(default_factory=list)
+    tints: list[Tint | None] = field(default_factory=list)  # per rank; missing ranks are untinted
 
     def ranked(self) -> list[int]:
         """``[material_id, *alternatives]``: the material of each variant rank."""
         return [int(self.material_id), *(int(a) for a in self.alternatives)]
+
+    def ranked_keys(self) -> list[tuple[int, Tint | None]]:
+        """(material id, tint) of each variant rank: what one glTF material is written for."""
+        tints = list(self.tints) + [None] * (len(self.alternatives) + 1 - len(self.tints))
+        return [(mid, None if t is None else tuple(float(v) for v in t)) for mid, t in zip(self.ranked(), tints)]
 
 
 # ---------------------------------------------------------------------------------------------- images
@@ -129,10 +140,27 @@ def encoded_maps(library: Library, material_id: int) -> tuple[bytes, bytes, byte
     return pngs
 
 
+def tinted_png(library: Library, material_id: int, tint: Tint) -> bytes:
+    """PNG bytes of a material's base colour map in ``tint`` (LRU cached with the library's maps)."""
+    key = (library.spec_sha, library.map_size, int(material_id), tuple(tint))
+    with _png_lock:
+        hit = _tinted_cache.get(key)
+        if hit is not None:
+            _tinted_cache.move_to_end(key)
+            return hit
+    data = _png(tinted_base_color(library.maps(int(material_id)).base_color, tint))
+    with _png_lock:
+        _tinted_cache[key] = data
+        while len(_tinted_cache) > PNG_CACHE_SIZE:
+            _tinted_cache.popitem(last=False)
+    return data
+
+
 def clear_png_cache() -> None:
     """Forget every cached PNG (tests, or a worker that swaps libraries)."""
     with _png_lock:
         _png_cache.clear()
+        _tinted_cache.clear()
 
 
 # ---------------------------------------------------------------------------------------------- materials
@@ -142,7 +170,9 @@ def _texture_info(texture: int, scale: float) -> dict[str, Any]:
     return {"index": texture, "extensions": {"KHR_texture_transform": {"scale": [scale, scale]}}}
 
 
-def _material(spec: MaterialSpec, textures: tuple[int, int, int]) -> tuple[dict[str, Any], set[str]]:
+def _material(
+    spec: MaterialSpec, textures: tuple[int, int, int], tint: Tint | None = None
+) -> tuple[dict[str, Any], set[str]]:
     """The glTF material of ``spec`` and the extensions it uses."""
     scale = 1.0 / float(spec.tile_size_m)
     base, mr, normal = textures
@@ -156,7 +186,7 @@ def _material(spec: MaterialSpec, textures: tuple[int, int, int]) -> tuple[dict[
             "metallicRoughnessTexture": _texture_info(mr, scale),
         },
         "normalTexture": _texture_info(normal, scale),
-        "extras": {"material_id": int(spec.id), "category": spec.category},
+        "extras": {"material_id": int(spec.id), "category": spec.category, **({"tint": list(tint)} if tint else {})},
     }
     used = {"KHR_texture_transform"}
     ext: dict[str, Any] = {}
@@ -176,19 +206,25 @@ def _material(spec: MaterialSpec, textures: tuple[int, int, int]) -> tuple[dict[
     return mat, used
 
 
-def _add_materials(b: GlbBuilder, library: Library, ids: list[int]) -> tuple[dict[int, int], set[str]]:
-    """Add one material (3 images, 3 textures) per id; return {material id: glTF index}, extensions."""
+def _add_materials(b: GlbBuilder, library: Library, keys: list[tuple]) -> tuple[dict[tuple, int], set[str]]:
+    """Add one material per (id, tint), a library material's images once and a tint's base colour once;
+    return {(material id, tint): glTF index}, extensions."""
     sampler = b.add_sampler(SAMPLER)
+    textures: dict[tuple, int] = {}  # (material id, map kind, tint) -> texture index
     index, used = {}, set()
-    for mid in ids:
+    for mid, tint in keys:
         spec = library.specs[mid]
-        pngs = encoded_maps(library, mid)
-        textures = tuple(
-            b.add_texture(b.add_image(data, "image/png", name=f"{spec.name}_{kind}"), sampler)
-            for kind, data in zip(("base_color", "metallic_roughness", "normal"), pngs)
-        )
-        mat, ext = _material(spec, textures)  # type: ignore[arg-type]
-        index[mid] = b.add_material(mat)
+        pngs = dict(zip(MAP_KINDS, encoded_maps(library, mid)))
+        if tint is not None and (mid, "base_color", tint) not in textures:
+            pngs["base_color"] = tinted_png(library, mid, tint)
+        for kind in MAP_KINDS:
+            key = (mid, kind, tint if kind == "base_color" else None)
+            if key not in textures:
+                name = f"{spec.name}_{kind}" + ("_tinted" if key[2] else "")
+                textures[key] = b.add_texture(b.add_image(pngs[kind], "image/png", name=name), sampler)
+        base, mr, normal = (textures[(mid, kind, tint if kind == "base_color" else None)] for kind in MAP_KINDS)
+        mat, ext = _material(spec, (base, mr, normal), tint)
+        index[(mid, tint)] = b.add_material(mat)
         used |= ext
     return index, used
 
@@ -267,7 +303,7 @@ def _compose(frame: np.ndarray | None, matrix: np.ndarray | None) -> np.ndarray:
     return out if matrix is None else out @ matrix
 
 
-def _mappings(ranked: list[int], index: dict[int, int], own: list[int] | None = None) -> list[dict[str, Any]]:
+def _mappings(ranked: list[tuple], index: dict[tuple, int], own: list[int] | None = None) -> list[dict[str, Any]]:
     """KHR_materials_variants mappings: one per distinct material, listing the variants that use it.
 
     ``ranked[k]`` is mapped to rank variant ``k`` and, when ``own`` is given, to this part's own
@@ -287,19 +323,19 @@ def part_variant_name(part_name: str, material_name: str) -> str:
 
 
 def _part_variants(
-    shape: Shape, ranked: list[list[int]], library: Library, first: int
+    shape: Shape, ranked: list[list[tuple]], library: Library, first: int
 ) -> tuple[list[str], list[list[int]]]:
     """Names of the per-part variants and, per part, the variant index of each ranked material (a
     material ranked twice for one part has one variant)."""
     names: list[str] = []
     own: list[list[int]] = []
     for part, ranks in zip(shape.parts, ranked):
-        index: dict[int, int] = {}
-        for mid in ranks:
-            if mid not in index:
-                index[mid] = first + len(names)
-                names.append(part_variant_name(part.name, library.specs[mid].name))
-        own.append([index[mid] for mid in ranks])
+        index: dict[tuple, int] = {}
+        for key in ranks:
+            if key not in index:
+                index[key] = first + len(names)
+                names.append(part_variant_name(part.name, library.specs[key[0]].name))
+        own.append([index[key] for key in ranks])
     return names, own
 
 
@@ -320,11 +356,11 @@ class _Builder(GlbBuilder):
         return doc
 
 
-def _check(shape: Shape, materials: Sequence[PartMaterials], library: Library) -> list[list[int]]:
+def _check(shape: Shape, materials: Sequence[PartMaterials], library: Library) -> list[list[tuple]]:
     if len(materials) != len(shape.parts):
         raise ValueError(f"{len(materials)} material entries for {len(shape.parts)} parts")
-    ranked = [m.ranked() for m in materials]
-    bad = sorted({i for r in ranked for i in r if not 0 <= i < len(library.specs)})
+    ranked = [m.ranked_keys() for m in materials]
+    bad = sorted({i for r in ranked for i, _ in r if not 0 <= i < len(library.specs)})
     if bad:
         raise ValueError(f"material ids {bad} are not in the library (0..{len(library.specs) - 1})")
     return ranked
@@ -376,8 +412,8 @@ def textured_glb(
         raise ValueError(f"variant names must be unique; repeated: {repeated}")
 
     b = _Builder()
-    used_ids = list(dict.fromkeys(i for r in ranked for i in r))  # first-use order: deterministic
-    index, used = _add_materials(b, library, used_ids)
+    used_keys = list(dict.fromkeys(key for r in ranked for key in r))  # first-use order: deterministic
+    index, used = _add_materials(b, library, used_keys)
     children = []
     unframe = None if shape.frame is None else np.linalg.inv(shape.frame)  # the parts' metres -> the file's
     for k, (part, ranks) in enumerate(zip(shape.parts, ranked)):

@@ -41,6 +41,7 @@ def run_transfer(
     seed: int = 0,
     models: Path | None = None,
     up_axis: str = "auto",
+    match_colour: bool = True,
 ) -> int:
     """Run one transfer and write its files; bad input raises InputError (exit 2 in the CLI)."""
     from services.pipeline import TransferOptions, TransferPipeline
@@ -50,7 +51,9 @@ def run_transfer(
 
     pipeline = TransferPipeline(models_dir=models)
     try:
-        options = TransferOptions(category=category, up_axis=up_axis, seed=seed, previews=previews is not None)
+        options = TransferOptions(
+            category=category, up_axis=up_axis, seed=seed, previews=previews is not None, match_colour=match_colour
+        )
         result = pipeline.run(photo, shape, options, photo_name=str(photo), shape_name=str(shape), progress=progress)
     finally:
         pipeline.close()
@@ -71,6 +74,7 @@ def _transfer(args: argparse.Namespace) -> int:
     return run_transfer(
         args.photo, args.shape, args.out, report=args.report, previews=args.previews,
         category=args.category, seed=args.seed, models=args.models, up_axis=args.up_axis,
+        match_colour=not args.library_colours,
     )
 
 
@@ -87,5 +91,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="the shape's up axis (default: glTF's +y unless the part names show +z)",
     )
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--library-colours", action="store_true",
+        help="keep each library material's own colour (default: tinted to the photo's colour)",
+    )
     p.add_argument("--models", type=Path, default=None, help="model directory (default: models/)")
     p.set_defaults(func=_transfer)

@@ -18,6 +18,7 @@ import numpy as np
 from export.textured import PartMaterials, textured_glb
 from services.assign import PartAssignment, RegionPrediction, assign_parts
 from services.colour_check import part_colour_errors, render_from_photo_view
+from services.colour_match import NATURAL, colour_tints
 from services.models import OnnxModel, load_model
 from services.object_mask import OBJECT_MASK, Objectness, objectness
 from services.oversegment import material_regions, superpixels
@@ -30,6 +31,7 @@ from services.projection import Projection, render_parts, semantic_projection
 from services.translation import Translation, translate
 from tmt.errors import InputError
 from tmt.labels import CATEGORIES, vocabulary
+from tmt.materials.tint import Tint, mean_albedo
 from tmt.render.camera import Camera
 from tmt.render.renderer import RenderPart, ShapeRenderer
 from tmt.shapes import Shape, read_glb
@@ -84,6 +86,7 @@ class TransferOptions:
     max_faces: int = 500_000
     max_pixels: int = 40_000_000
     top_k: int = 3
+    match_colour: bool = True  # tint each chosen material to the photo's colour (services.colour_match)
 
 
 @dataclass
@@ -132,6 +135,7 @@ class TransferPipeline:
         self.models_dir = models_dir
         self._models: dict[str, OnnxModel] = {}
         self._renderers: dict[int, ShapeRenderer] = {}
+        self._albedo: dict[int, np.ndarray] = {}
 
     def load_models(self) -> None:
         """Load every model now (a worker does this at start-up; the CLI waits until the inputs are read,
@@ -207,8 +211,11 @@ class TransferPipeline:
         shape_obj, camera, assignments = inference.shape, inference.camera, inference.assignments
         projection, translation, segments = inference.projection, inference.translation, inference.segments
 
-        part_materials = [PartMaterials(a.material_id, [m for m, _ in a.alternatives]) for a in assignments]
-        photo_view = self.render_from_photo_view(inference, [a.material_id for a in assignments])
+        ranked = [[a.material_id, *(m for m, _ in a.alternatives)] for a in assignments]
+        tints = self.colour_tints(inference, ranked) if options.match_colour else [[None] * len(r) for r in ranked]
+        part_materials = [PartMaterials(r[0], r[1:], t) for r, t in zip(ranked, tints)]
+        chosen_tints = [t[0] for t in tints]
+        photo_view = self.render_from_photo_view(inference, [r[0] for r in ranked], chosen_tints)
         colour_errors = part_colour_errors(
             inference.prepared.rgb, inference.prepared.mask, photo_view, projection.parts, len(shape_obj.parts)
         )
@@ -220,8 +227,8 @@ class TransferPipeline:
         previews: dict[str, np.ndarray] = {}
         if options.previews:
             parts = [
-                RenderPart(rp.name, rp.label_id, rp.mesh, a.material_id)
-                for rp, a in zip(render_parts(shape_obj), assignments)
+                RenderPart(rp.name, rp.label_id, rp.mesh, a.material_id, tint)
+                for rp, a, tint in zip(render_parts(shape_obj), assignments, chosen_tints)
             ]
             previews = render_previews(
                 self.renderer(options.preview_size),
@@ -237,7 +244,7 @@ class TransferPipeline:
             )
         done("previews")
 
-        report = self._report(shape_obj, inference.pose, camera, assignments, colour_errors, timings)
+        report = self._report(shape_obj, inference.pose, camera, assignments, chosen_tints, colour_errors, timings)
         report["photo_mask_source"] = inference.prepared.mask_source
         return TransferResult(glb=glb, report=report, previews=previews)
 
@@ -307,10 +314,38 @@ class TransferPipeline:
                     raise InputError(shape_name or "shape", err.code, err.message) from None
         return read(shape)
 
-    def render_from_photo_view(self, inference: Inference, materials: list[int]) -> np.ndarray:
+    def render_from_photo_view(
+        self, inference: Inference, materials: list[int], tints: list[Tint | None] | None = None
+    ) -> np.ndarray:
         """The dressed shape from the photo's camera, framed like the projection (FRAME px, over white)."""
-        parts = [RenderPart(rp.name, rp.label_id, rp.mesh, m) for rp, m in zip(render_parts(inference.shape), materials)]
+        tints = tints or [None] * len(materials)
+        parts = [
+            RenderPart(rp.name, rp.label_id, rp.mesh, m, t)
+            for rp, m, t in zip(render_parts(inference.shape), materials, tints)
+        ]
         return render_from_photo_view(self.renderer(FRAME), parts, inference.camera, inference.projection.box, FRAME)
+
+    def colour_tints(self, inference: Inference, ranked: list[list[int]]) -> list[list[Tint | None]]:
+        """Per part, the tint of each ranked material that gives it the photo's colour (services.colour_match)."""
+        untinted = self.render_from_photo_view(inference, [r[0] for r in ranked])
+        labels = [p.label for p in inference.shape.parts]
+        return colour_tints(
+            inference.prepared.rgb, label_pixels(inference), untinted, inference.projection.parts, labels, ranked,
+            self.albedo, self.gamut,
+        )
+
+    def gamut(self, material_id: int) -> np.ndarray | None:
+        """The library colours (reference Lab) of a wood's or metal's category, which its tint stays near."""
+        head = self.model(EXEMPLAR_PREDICTOR)
+        category, lab = head_arrays(head)
+        name = head.sidecar["categories"][category[material_id]]
+        return lab[category == category[material_id]] if name in NATURAL else None
+
+    def albedo(self, material_id: int) -> np.ndarray:
+        """(3,) a library material's mean linear albedo (kept: 600 materials are 600 small arrays)."""
+        if material_id not in self._albedo:
+            self._albedo[material_id] = mean_albedo(self.library.maps(material_id).base_color)
+        return self._albedo[material_id]
 
     def _predict(self, shape: Shape, prepared, projection, translation, top_k: int):
         """Predictions on both pairs and on the photo regions of the parts P̂_s lacks, then the assignment rule."""
@@ -333,7 +368,7 @@ class TransferPipeline:
         )
         return assignments, regions
 
-    def _report(self, shape: Shape, pose, camera, assignments, colour_errors, timings) -> dict:
+    def _report(self, shape: Shape, pose, camera, assignments, tints, colour_errors, timings) -> dict:
         specs = self.library.specs
         in_view = [e for e in colour_errors if e is not None]
         return {
@@ -362,13 +397,14 @@ class TransferPipeline:
                     "confidence": round(a.confidence, 4),
                     "source": a.source,
                     "colour_error": None if error is None else round(error, 2),
+                    "tint": None if tint is None else list(tint),
                     **({"inherited_from": a.inherited_from} if a.inherited_from else {}),
                     "alternatives": [
                         {"material_id": m, "material_name": specs[m].name, "category": specs[m].category, "score": round(score, 4)}
                         for m, score in a.alternatives
                     ],
                 }
-                for a, part, error in zip(assignments, shape.parts, colour_errors)
+                for a, part, tint, error in zip(assignments, shape.parts, tints, colour_errors)
             ],
             "timings_ms": timings,
             "models": self.model_hashes,
@@ -429,6 +465,23 @@ def pair_regions(shape: Shape, prepared, projection, translation) -> PairRegions
         photo_parts,
         photo_masks,
     )
+
+
+def label_pixels(inference: Inference) -> dict[str, np.ndarray]:
+    """Label -> the framed photo's pixels of it (FRAME px): P̂_s's on the object, else, for a label P̂_s
+    lacks, its parts' photo regions at the estimated pose."""
+    shape, mask, regions = inference.shape, inference.prepared.mask, inference.regions
+    segmentation = inference.translation.segmentation
+    vocab = vocabulary(shape.category)
+    pixels: dict[str, np.ndarray] = {}
+    for label in dict.fromkeys(p.label for p in shape.parts):
+        pixels[label] = resize_mask(segmentation == vocab.id_of(label), FRAME) & mask
+    lacking = {label for label, where in pixels.items() if where.sum() < MIN_REGION_PX}
+    for i, region in zip(regions.photo_parts, regions.photo_masks):
+        label = shape.parts[i].label
+        if label in lacking:
+            pixels[label] = pixels[label] | (resize_mask(region, FRAME) & mask)
+    return pixels
 
 
 def assign_from(

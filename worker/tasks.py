@@ -54,6 +54,7 @@ def _pipeline_options(job: Job):
         seed=int(o.get("seed", 0)),
         previews=bool(o.get("previews", True)),
         preview_size=int(o.get("preview_size", 256)),
+        match_colour=bool(o.get("match_colour", True)),
         max_faces=settings.max_shape_faces,
         max_pixels=settings.max_image_pixels,
     )

@@ -126,7 +126,7 @@ async def submit_transfer(
     photo: Annotated[UploadFile, File(description="JPEG, PNG or WebP photo of the exemplar")],
     shape: Annotated[UploadFile, File(description="segmented binary glTF (one node per part)")],
     options: Annotated[
-        str | None, Form(description="JSON: category, seed, previews, preview_size, callback_url")
+        str | None, Form(description="JSON: category, up_axis, seed, previews, preview_size, match_colour, callback_url")
     ] = None,
     idempotency_key: Annotated[str | None, Header(max_length=200)] = None,
 ) -> TransferPublic:

@@ -125,9 +125,15 @@ def test_tmt_eval_end_to_end_writes_the_results_page(tmp_path):
     assert figures["table2"]["exemplar_pair"]["before"]["parts"] > 0
     assert figures["table2"]["exemplar_pair"]["finetuned_lc"]["mat_acc"] is None
     everything = figures["table3"]["all"]
-    assert set(everything) == {"ours", "photoshape", "photoshape_plus", "colour_nn", "most_common"}
+    assert set(everything) == {
+        "ours", "ours_library_colours", "photoshape", "photoshape_plus", "colour_nn", "most_common"
+    }
     for row in everything.values():
         assert row["parts"] > 0 and 0 <= row["cat_acc"] <= 100 and row["image_l2_lab"] > 0
+    # the colour match changes the result's colours, not its materials
+    untinted = everything["ours_library_colours"]
+    assert untinted["mat_acc"] == everything["ours"]["mat_acc"]
+    assert untinted["image_l2_lab"] != everything["ours"]["image_l2_lab"]
     assert set(figures["fid"]) == set(everything)
     assert len(figures["failures"]) == 6 and all(f["why"] for f in figures["failures"])
     page = (docs / "results.md").read_text()

@@ -89,7 +89,7 @@ def test_colour_error_and_group_category():
     assert group_category(["wood", "fabric", "fabric"], [3.0, 2.0, 2.0]) == "fabric"
 
 
-def _group(group, label, predicted, error):
+def _group(group, label, predicted, error, library=None):
     right = predicted == label
     return {
         "group": group,
@@ -98,6 +98,7 @@ def _group(group, label, predicted, error):
         "predicted": predicted,
         "right": right,
         "ciede2000": error,
+        "ciede2000_library": library,
     }
 
 
@@ -108,7 +109,7 @@ def fake_real() -> dict:
             "image": "a.jpg",
             "entry": 0,
             "category": "chair",
-            "groups": [_group("chair_seat", "leather", "leather", 8.0)],
+            "groups": [_group("chair_seat", "leather", "leather", 8.0, 11.0)],
         },
         {
             "image": "b.jpg",
@@ -137,6 +138,7 @@ def test_pooled_figures_and_the_section_replace_an_earlier_one():
         "right_pct": 50.0,
         "ciede2000_mean": 8.0,
         "colour_groups": 1,
+        "ciede2000_library_mean": 11.0,
     }
     assert list(real["by_category"]) == ["chair", "bed"] and list(real["by_material"]) == ["leather", "wood"]
     assert real["confusion"]["wood"]["none"] == 1 and real["confusion"]["leather"]["leather"] == 1
@@ -145,7 +147,7 @@ def test_pooled_figures_and_the_section_replace_an_earlier_one():
     text = replace_section(page, section(real))
     assert text.count(HEADING) == 1 and "old figures" not in text
     assert text.index("keep") < text.index(HEADING) < text.index("## Gallery") < text.index("kept too")
-    assert "| **all** | 2 | 50.0% | 8.0 | 1 |" in text
+    assert "| **all** | 2 | 50.0% | 8.0 | 11.0 | 1 |" in text
     appended = replace_section("# Results\n", section(real))
     assert appended.startswith("# Results\n\n## Real photos\n")
 
@@ -253,6 +255,7 @@ def test_tmt_eval_real_writes_its_results_and_keeps_the_rest(tmp_path, capsys):
     overall = real["overall"]
     assert overall["groups"] == 5 and 0 <= overall["right_pct"] <= 100
     assert overall["colour_groups"] >= 3 and 0 < overall["ciede2000_mean"] < 100
+    assert 0 < overall["ciede2000_library_mean"] < 100
     assert set(real["by_group"]) == {"chair_back", "chair_seat", "chair_arm", "chair_base"}
     assert real["by_group"]["chair_seat"]["groups"] == 2
     assert sum(sum(row.values()) for row in real["confusion"].values()) == 5

@@ -341,3 +341,37 @@ def test_tangents_on_a_shape_are_unit_orthogonal_and_signed():
         assert np.allclose(np.linalg.norm(t[:, :3], axis=1), 1.0)
         assert np.abs(np.einsum("ij,ij->i", t[:, :3], normals)).max() < 1e-9
         assert set(np.unique(t[:, 3])) <= {-1.0, 1.0}
+
+
+def test_a_tinted_material_has_its_own_base_colour_and_shares_the_rest(library, tmp_path):
+    """A part in the photo's colour: its base colour map is the library's scaled, its other maps are shared."""
+    shape = generate_shape("chair", seed=3)
+    fabric, wood = _pool(library)[:2]
+    tint = (1.8, 0.9, 0.4)
+    mats = [PartMaterials(fabric, [wood], [tint, None]) if k == 0 else PartMaterials(fabric, [wood])
+            for k in range(len(shape.parts))]
+    path = tmp_path / "tinted.glb"
+    doc, binary = _parse(write_textured_glb(shape, mats, library, path))
+    report = validate_gltf(path)
+    assert report["numErrors"] == 0 and report["numWarnings"] == 0, report["messages"]
+    tinted = [m for m in doc["materials"] if "tint" in m["extras"]]
+    plain = [m for m in doc["materials"] if m["extras"]["material_id"] == fabric and "tint" not in m["extras"]]
+    assert len(tinted) == 1 and len(plain) == 1 and tinted[0]["extras"]["tint"] == list(tint)
+    assert doc["meshes"][0]["primitives"][0]["material"] == doc["materials"].index(tinted[0])
+    assert doc["meshes"][1]["primitives"][0]["material"] == doc["materials"].index(plain[0])
+
+    def texture(material, key):
+        return material["pbrMetallicRoughness"][key]["index"]
+
+    assert texture(tinted[0], "metallicRoughnessTexture") == texture(plain[0], "metallicRoughnessTexture")
+    assert tinted[0]["normalTexture"]["index"] == plain[0]["normalTexture"]["index"]
+
+    def mean_linear(material) -> np.ndarray:
+        image = doc["images"][doc["textures"][texture(material, "baseColorTexture")]["source"]]
+        view = doc["bufferViews"][image["bufferView"]]
+        png = binary[view["byteOffset"] : view["byteOffset"] + view["byteLength"]]
+        srgb = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")) / 255.0
+        return np.where(srgb <= 0.04045, srgb / 12.92, ((srgb + 0.055) / 1.055) ** 2.4).reshape(-1, 3).mean(0)
+
+    ratio = mean_linear(tinted[0]) / mean_linear(plain[0])
+    assert np.allclose(ratio, tint, rtol=0.1), ratio  # clipping at white takes a little off the brightest

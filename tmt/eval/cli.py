@@ -132,7 +132,8 @@ def _eval_real(args: argparse.Namespace) -> int:
     colour = "-" if overall["ciede2000_mean"] is None else overall["ciede2000_mean"]
     print(
         f"real photos: {len(manifest.images)} images x {args.shapes_per_photo} shapes, {overall['groups']} part groups: "
-        f"{right} right; mean CIEDE2000 {colour} ({overall['colour_groups']} groups in view); "
+        f"{right} right; mean CIEDE2000 {colour} ({overall['colour_groups']} groups in view; library colours "
+        f"{overall['ciede2000_library_mean']}); "
         f"{len(real['refused'])} images refused by the pipeline"
     )
     for name, row in real["by_category"].items():
@@ -140,7 +141,7 @@ def _eval_real(args: argparse.Namespace) -> int:
     like = real["like"]["overall"]
     print(
         f"on shapes like the objects: {like['groups']} part groups, {like['right_pct']}% right; "
-        f"mean CIEDE2000 {like['ciede2000_mean']}"
+        f"mean CIEDE2000 {like['ciede2000_mean']} (library colours {like['ciede2000_library_mean']})"
     )
     print(
         f"wrote {docs_dir / 'results.json'} (real) and the Real photos section of {docs_dir / 'results.md'}"

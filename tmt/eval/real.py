@@ -135,18 +135,21 @@ class RealEvaluator:
                     "material": None,
                     "pixels": 0,
                     "ciede2000": None,
+                    "ciede2000_library": None,
                 }
                 for g, label in image.groups.items()
                 if g in shape.groups
             ]
             return Transfer(record, _thumbnail(photo), None)
         materials = [a.material_id for a in inference.assignments]
-        result = self.pipeline.render_from_photo_view(inference, materials)
+        tints = [t[0] for t in self.pipeline.colour_tints(inference, [[m] for m in materials])]
+        result = self.pipeline.render_from_photo_view(inference, materials, tints)
+        library = self.pipeline.render_from_photo_view(inference, materials)  # without the colour match
         record["azimuth_deg"] = round(inference.camera.azimuth_deg, 1)
-        record["groups"] = self._score_groups(image, inference, materials, result)
+        record["groups"] = self._score_groups(image, inference, materials, result, library)
         return Transfer(record, inference.prepared.rgb, result)
 
-    def _score_groups(self, image: RealImage, inference: Inference, materials, result) -> list[dict]:
+    def _score_groups(self, image: RealImage, inference: Inference, materials, result, library) -> list[dict]:
         shape, parts_map, mask = inference.shape, inference.projection.parts, inference.prepared.mask
         members: dict[str, list[int]] = {}
         for i, part in enumerate(shape.parts):
@@ -162,6 +165,7 @@ class RealEvaluator:
             weights = pixels if sum(pixels) else [len(shape.parts[i].mesh.faces) for i in idx]
             predicted = group_category([self.specs[materials[i]].category for i in idx], weights)
             main = idx[int(np.argmax(weights))]
+            where = np.isin(parts_map, idx) & mask
             out.append(
                 {
                     "group": group,
@@ -171,9 +175,8 @@ class RealEvaluator:
                     "right": predicted == label["material"],
                     "material": self.specs[materials[main]].name,
                     "pixels": int(sum(pixels)),
-                    "ciede2000": _round(
-                        colour_error(inference.prepared.rgb, result, np.isin(parts_map, idx) & mask)
-                    ),
+                    "ciede2000": _round(colour_error(inference.prepared.rgb, result, where)),
+                    "ciede2000_library": _round(colour_error(inference.prepared.rgb, library, where)),
                 }
             )
         return out

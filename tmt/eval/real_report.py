@@ -23,12 +23,15 @@ GALLERY_ROWS = 48
 def _row(groups: list[dict]) -> dict:
     right = sum(bool(g["right"]) for g in groups)
     errors = [g["ciede2000"] for g in groups if g["ciede2000"] is not None]
+    library = [g["ciede2000_library"] for g in groups if g.get("ciede2000_library") is not None]
     return {
         "groups": len(groups),
         "right": right,
         "right_pct": round(100 * right / len(groups), 1) if groups else None,
         "ciede2000_mean": round(float(np.mean(errors)), 2) if errors else None,
         "colour_groups": len(errors),
+        # the same materials in the library's own colours (no colour match)
+        "ciede2000_library_mean": round(float(np.mean(library)), 2) if library else None,
     }
 
 
@@ -70,7 +73,8 @@ def summarise_real(records: list[dict], meta: dict) -> dict:
 def _cells(row: dict) -> str:
     pct = "-" if row["right_pct"] is None else f"{row['right_pct']:.1f}%"
     colour = "-" if row["ciede2000_mean"] is None else f"{row['ciede2000_mean']:.1f}"
-    return f"{row['groups']} | {pct} | {colour} | {row['colour_groups']}"
+    library = "-" if row.get("ciede2000_library_mean") is None else f"{row['ciede2000_library_mean']:.1f}"
+    return f"{row['groups']} | {pct} | {colour} | {library} | {row['colour_groups']}"
 
 
 def section(real: dict) -> list[str]:
@@ -90,7 +94,8 @@ def section(real: dict) -> list[str]:
             "category of the materials chosen for its parts (weighted by their pixels in the semantic projection) "
             "is the label's. Colour error: CIEDE2000 between the mean CIE Lab of the photo and of the result "
             "rendered from the estimated camera, over the group's pixels in the projection inside the photo's "
-            "object mask."
+            "object mask; the result's materials are tinted to the photo's colour where P̂_s puts their labels "
+            "(`services.colour_match`), and the library colours' column is the same materials untinted."
         ),
         "",
         *(
@@ -121,8 +126,8 @@ def _table(real: dict, refused_row: bool = False) -> list[str]:
     """Pooled rows and the confusion matrix of one protocol's figures."""
     columns = list(next(iter(real["confusion"].values()), {}))
     return [
-        "| | part groups | right | mean CIEDE2000 | groups with colour |",
-        "|---|---|---|---|---|",
+        "| | part groups | right | mean CIEDE2000 | library colours: CIEDE2000 | groups with colour |",
+        "|---|---|---|---|---|---|",
         f"| **all** | {_cells(real['overall'])} |",
         *([f"| all but the refused photos | {_cells(real['transferred'])} |"] if refused_row else []),
         *[f"| {name} | {_cells(row)} |" for name, row in real["by_category"].items()],

@@ -33,6 +33,7 @@ PAPER = {
 }
 NAMES = {
     "ours": "ours",
+    "ours_library_colours": "ours, library colours (no colour match)",
     "photoshape": "PhotoShape-style",
     "photoshape_plus": "PhotoShape+",
     "setting1": "Setting 1 (L_cat + L_mat)",

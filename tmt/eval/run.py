@@ -30,7 +30,9 @@ from tmt.labels import vocabulary
 from tmt.render.renderer import RenderPart, ShapeRenderer
 from tmt.vision.crop import crop_resize, resize_mask, resize_rgb
 
-METHODS = ("ours", "photoshape", "photoshape_plus", *FLOORS)
+# "ours" is the product's result, its materials tinted to the photo's colour (services.colour_match);
+# "ours_library_colours" is the same materials as the library has them.
+METHODS = ("ours", "ours_library_colours", "photoshape", "photoshape_plus", *FLOORS)
 # Table 1 (synthetic pairs) and Table 2 (translated pairs): name -> model file stem (committed or variant).
 TABLE1 = {"setting1": "material_setting1", "setting2": "material_setting2", "setting3": "material"}
 TABLE2 = {
@@ -104,10 +106,14 @@ class Evaluator:
         probs = predict_regions(model, rgb, mask, region_masks, category=category, labels=labels)
         return [int(p.argmax()) for p in probs]
 
-    def _render(self, shape, materials: list[int], camera, rig) -> tuple[np.ndarray, np.ndarray]:
+    def _render(self, shape, materials: list[int], camera, rig, tints=None) -> tuple[np.ndarray, np.ndarray]:
         vocab = vocabulary(shape.category)
+        tints = tints or [None] * len(materials)
         self.renderer.set_shape(
-            [RenderPart(p.name, vocab.id_of(p.label), p.mesh, m) for p, m in zip(shape.parts, materials)]
+            [
+                RenderPart(p.name, vocab.id_of(p.label), p.mesh, m, t)
+                for p, m, t in zip(shape.parts, materials, tints)
+            ]
         )
         rgba, _ = self.renderer.render_color(camera, rig)
         return over_white(rgba), rgba[..., 3] > 0
@@ -128,9 +134,9 @@ class Evaluator:
             raise RuntimeError(f"{pair_dir}: the GLB's parts are not the record's")
         truth_all = [p["material_id"] for p in target]
         truth = [p["material_id"] if p["source"] == "label" else None for p in target]
-        assigned = {
-            "ours": [a.material_id for a in inference.assignments],
-        }
+        ours = [a.material_id for a in inference.assignments]
+        assigned = {"ours": ours, "ours_library_colours": ours}
+        tints = {"ours": [t[0] for t in self.pipeline.colour_tints(inference, [[m] for m in ours])]}
         regions = inference.regions
         for floor in FLOORS:
             probs = [
@@ -153,7 +159,7 @@ class Evaluator:
         result.renders["truth"], result.mask = self._render(shape, truth_all, camera, rig)
         for method, ids in assigned.items():
             result.scores[method] = self._score(ids, truth)
-            result.renders[method], _ = self._render(shape, ids, camera, rig)
+            result.renders[method], _ = self._render(shape, ids, camera, rig, tints.get(method))
             result.image_l2[method] = lab_distance(
                 result.renders[method], result.renders["truth"], result.mask
             )

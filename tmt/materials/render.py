@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import tmt.render.gl  # noqa: F401  (EGL platform and np.infty, before pyrender)
 from tmt.materials.spec import MaterialMaps, MaterialSpec
+from tmt.materials.tint import Tint, tinted_base_color
 from tmt.render.gl import pyrender
 
 __all__ = ["to_pyrender_material"]
@@ -28,7 +29,9 @@ def _texture(source, channels: str) -> pyrender.Texture:
     return pyrender.Texture(source=source, source_channels=channels, sampler=sampler)
 
 
-def to_pyrender_material(spec: MaterialSpec, maps: MaterialMaps) -> pyrender.MetallicRoughnessMaterial:
+def to_pyrender_material(
+    spec: MaterialSpec, maps: MaterialMaps, tint: Tint | None = None
+) -> pyrender.MetallicRoughnessMaterial:
     """Build a textured metallic-roughness material; all factors are 1 so the maps rule.
 
     Parameters
@@ -36,6 +39,7 @@ def to_pyrender_material(spec: MaterialSpec, maps: MaterialMaps) -> pyrender.Met
     spec : MaterialSpec
     maps : MaterialMaps
         ``(S, S, 3) uint8`` base colour (sRGB), metallic-roughness (glTF G/B) and normal maps.
+    tint : linear-RGB gain on the base colour (``tmt.materials.tint``), or None.
 
     Returns
     -------
@@ -46,7 +50,7 @@ def to_pyrender_material(spec: MaterialSpec, maps: MaterialMaps) -> pyrender.Met
         baseColorFactor=[1.0, 1.0, 1.0, 1.0],
         metallicFactor=1.0,
         roughnessFactor=1.0,
-        baseColorTexture=_texture(maps.base_color, "RGB"),
+        baseColorTexture=_texture(tinted_base_color(maps.base_color, tint), "RGB"),
         metallicRoughnessTexture=_texture(maps.metallic_roughness, "GB"),
         normalTexture=_texture(maps.normal, "RGB"),
     )

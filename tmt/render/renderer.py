@@ -32,6 +32,7 @@ class RenderPart:
     label_id: int
     mesh: trimesh.Trimesh
     material_id: int | None = None
+    tint: tuple[float, float, float] | None = None  # linear-RGB gain on its base colour (tmt.materials.tint)
 
 
 @dataclass
@@ -104,7 +105,7 @@ class ShapeRenderer:
         self._part_nodes: list[tuple[pyrender.Node, RenderPart]] = []
         self._light_nodes: list[pyrender.Node] = []
         self._camera_node: pyrender.Node | None = None
-        self._materials: dict[int, tuple[object, float]] = {}
+        self._materials: dict[tuple, tuple[object, float]] = {}
         self._shape_key: tuple | None = None
 
     def close(self) -> None:
@@ -120,23 +121,24 @@ class ShapeRenderer:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _material(self, material_id: int | None):
-        """(pyrender material, tile size) for a library id, cached for the current shape."""
+    def _material(self, material_id: int | None, tint=None):
+        """(pyrender material, tile size) for a library id in a tint, cached for the current shape."""
         if material_id is None or self.library is None:
             return pyrender.MetallicRoughnessMaterial(**_DEFAULT_MATERIAL), 1.0
-        if material_id not in self._materials:
+        key = (material_id, tint)
+        if key not in self._materials:
             from tmt.materials.render import to_pyrender_material
 
             spec = self.library.specs[material_id]
-            self._materials[material_id] = (to_pyrender_material(spec, self.library.maps(material_id)), spec.tile_size_m)
-        return self._materials[material_id]
+            self._materials[key] = (to_pyrender_material(spec, self.library.maps(material_id), tint), spec.tile_size_m)
+        return self._materials[key]
 
     def set_shape(self, parts: list[RenderPart]) -> None:
         """Build the scene for ``parts``; later renders draw this shape."""
         if any(not 0 < p.label_id <= MAX_LABEL_ID for p in parts):
             raise ValueError(f"label ids must be in 1..{MAX_LABEL_ID}")
         # The same parts again (the colour check, then the previews): the scene is already built.
-        key = tuple((p.name, p.label_id, id(p.mesh), p.material_id) for p in parts)
+        key = tuple((p.name, p.label_id, id(p.mesh), p.material_id, p.tint) for p in parts)
         if self._scene is not None and key == self._shape_key:
             return
         self._shape_key = key
@@ -145,7 +147,7 @@ class ShapeRenderer:
         self._materials = {}
         self._part_nodes = []
         for part in parts:
-            material, tile = self._material(part.material_id)
+            material, tile = self._material(part.material_id, part.tint)
             mesh = pyrender.Mesh.from_trimesh(_metric_uv_mesh(part.mesh, tile), material=material, smooth=True)
             self._part_nodes.append((self._scene.add(mesh, name=part.name), part))
         self._light_nodes = []
