@@ -13,7 +13,7 @@ from tmt.materials.spec import MaterialMaps, MaterialSpec
 from tmt.materials.tint import Tint, tinted_base_color
 from tmt.render.gl import pyrender
 
-__all__ = ["to_pyrender_material"]
+__all__ = ["tinted_material", "to_pyrender_material"]
 
 _GLTF = pyrender.constants.GLTF
 
@@ -53,4 +53,20 @@ def to_pyrender_material(
         baseColorTexture=_texture(tinted_base_color(maps.base_color, tint), "RGB"),
         metallicRoughnessTexture=_texture(maps.metallic_roughness, "GB"),
         normalTexture=_texture(maps.normal, "RGB"),
+    )
+
+
+def tinted_material(
+    plain: pyrender.MetallicRoughnessMaterial, maps: MaterialMaps, tint: Tint
+) -> pyrender.MetallicRoughnessMaterial:
+    """``plain`` with its base colour tinted; its metallic-roughness and normal textures are the same
+    objects, so a renderer that has them in its GL context does not upload them again."""
+    return pyrender.MetallicRoughnessMaterial(
+        name=plain.name,
+        baseColorFactor=[1.0, 1.0, 1.0, 1.0],
+        metallicFactor=1.0,
+        roughnessFactor=1.0,
+        baseColorTexture=_texture(tinted_base_color(maps.base_color, tint), "RGB"),
+        metallicRoughnessTexture=plain.metallicRoughnessTexture,
+        normalTexture=plain.normalTexture,
     )

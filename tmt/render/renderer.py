@@ -127,10 +127,14 @@ class ShapeRenderer:
             return pyrender.MetallicRoughnessMaterial(**_DEFAULT_MATERIAL), 1.0
         key = (material_id, tint)
         if key not in self._materials:
-            from tmt.materials.render import to_pyrender_material
+            from tmt.materials.render import tinted_material, to_pyrender_material
 
-            spec = self.library.specs[material_id]
-            self._materials[key] = (to_pyrender_material(spec, self.library.maps(material_id), tint), spec.tile_size_m)
+            spec, maps = self.library.specs[material_id], self.library.maps(material_id)
+            if tint is None:
+                self._materials[key] = (to_pyrender_material(spec, maps), spec.tile_size_m)
+            else:  # shares the plain material's other textures
+                plain, tile = self._material(material_id)
+                self._materials[key] = (tinted_material(plain, maps, tint), tile)
         return self._materials[key]
 
     def set_shape(self, parts: list[RenderPart]) -> None:
@@ -140,6 +144,10 @@ class ShapeRenderer:
         # The same parts again (the colour check, then the previews): the scene is already built.
         key = tuple((p.name, p.label_id, id(p.mesh), p.material_id, p.tint) for p in parts)
         if self._scene is not None and key == self._shape_key:
+            return
+        if self._scene is not None and [k[:4] for k in key] == [k[:4] for k in self._shape_key]:
+            self._retint(parts)  # only the tints changed: the meshes stay in the GL context
+            self._shape_key = key
             return
         self._shape_key = key
         self._shape_meshes = [p.mesh for p in parts]  # held, so the ids in the key stay theirs
@@ -152,6 +160,16 @@ class ShapeRenderer:
             self._part_nodes.append((self._scene.add(mesh, name=part.name), part))
         self._light_nodes = []
         self._camera_node = None
+
+    def _retint(self, parts: list[RenderPart]) -> None:
+        """Give the scene's parts their new tints by swapping their materials (the colour match renders the
+        result untinted, then tinted; rebuilding the meshes cost 100-200 ms a job)."""
+        for (node, old), part in zip(self._part_nodes, parts):
+            if old.tint != part.tint:
+                material, _ = self._material(part.material_id, part.tint)
+                for primitive in node.mesh.primitives:
+                    primitive.material = material
+        self._part_nodes = [(node, part) for (node, _), part in zip(self._part_nodes, parts)]
 
     def _place_camera(self, camera: Camera) -> None:
         assert self._scene is not None, "call set_shape first"
