@@ -212,10 +212,13 @@ class TransferPipeline:
         projection, translation, segments = inference.projection, inference.translation, inference.segments
 
         ranked = [[a.material_id, *(m for m, _ in a.alternatives)] for a in assignments]
-        tints = self.colour_tints(inference, ranked) if options.match_colour else [[None] * len(r) for r in ranked]
+        photo_view = self.render_from_photo_view(inference, [r[0] for r in ranked])
+        tints = [[None] * len(r) for r in ranked]
+        if options.match_colour:
+            tints = self.colour_tints(inference, ranked, photo_view)
+            photo_view = self.render_from_photo_view(inference, [r[0] for r in ranked], [t[0] for t in tints])
         part_materials = [PartMaterials(r[0], r[1:], t) for r, t in zip(ranked, tints)]
         chosen_tints = [t[0] for t in tints]
-        photo_view = self.render_from_photo_view(inference, [r[0] for r in ranked], chosen_tints)
         colour_errors = part_colour_errors(
             inference.prepared.rgb, inference.prepared.mask, photo_view, projection.parts, len(shape_obj.parts)
         )
@@ -325,9 +328,13 @@ class TransferPipeline:
         ]
         return render_from_photo_view(self.renderer(FRAME), parts, inference.camera, inference.projection.box, FRAME)
 
-    def colour_tints(self, inference: Inference, ranked: list[list[int]]) -> list[list[Tint | None]]:
-        """Per part, the tint of each ranked material that gives it the photo's colour (services.colour_match)."""
-        untinted = self.render_from_photo_view(inference, [r[0] for r in ranked])
+    def colour_tints(
+        self, inference: Inference, ranked: list[list[int]], untinted: np.ndarray | None = None
+    ) -> list[list[Tint | None]]:
+        """Per part, the tint of each ranked material that gives it the photo's colour (services.colour_match).
+        ``untinted``: the result from the photo's view with the chosen materials untinted, if already rendered."""
+        if untinted is None:
+            untinted = self.render_from_photo_view(inference, [r[0] for r in ranked])
         labels = [p.label for p in inference.shape.parts]
         return colour_tints(
             inference.prepared.rgb, label_pixels(inference), untinted, inference.projection.parts, labels, ranked,

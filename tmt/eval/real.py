@@ -142,9 +142,9 @@ class RealEvaluator:
             ]
             return Transfer(record, _thumbnail(photo), None)
         materials = [a.material_id for a in inference.assignments]
-        tints = [t[0] for t in self.pipeline.colour_tints(inference, [[m] for m in materials])]
-        result = self.pipeline.render_from_photo_view(inference, materials, tints)
         library = self.pipeline.render_from_photo_view(inference, materials)  # without the colour match
+        tints = [t[0] for t in self.pipeline.colour_tints(inference, [[m] for m in materials], library)]
+        result = self.pipeline.render_from_photo_view(inference, materials, tints)
         record["azimuth_deg"] = round(inference.camera.azimuth_deg, 1)
         record["groups"] = self._score_groups(image, inference, materials, result, library)
         return Transfer(record, inference.prepared.rgb, result)
