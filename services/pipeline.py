@@ -247,7 +247,7 @@ class TransferPipeline:
             )
         done("previews")
 
-        report = self._report(shape_obj, inference.pose, camera, assignments, chosen_tints, colour_errors, timings)
+        report = self._report(shape_obj, inference.pose, camera, assignments, tints, colour_errors, timings)
         report["photo_mask_source"] = inference.prepared.mask_source
         return TransferResult(glb=glb, report=report, previews=previews)
 
@@ -404,18 +404,25 @@ class TransferPipeline:
                     "confidence": round(a.confidence, 4),
                     "source": a.source,
                     "colour_error": None if error is None else round(error, 2),
-                    "tint": None if tint is None else list(tint),
+                    "tint": _listed(part_tints[0]),
                     **({"inherited_from": a.inherited_from} if a.inherited_from else {}),
                     "alternatives": [
-                        {"material_id": m, "material_name": specs[m].name, "category": specs[m].category, "score": round(score, 4)}
-                        for m, score in a.alternatives
+                        {
+                            "material_id": m, "material_name": specs[m].name, "category": specs[m].category,
+                            "score": round(score, 4), "tint": _listed(tint),
+                        }
+                        for (m, score), tint in zip(a.alternatives, part_tints[1:])
                     ],
                 }
-                for a, part, tint, error in zip(assignments, shape.parts, tints, colour_errors)
+                for a, part, part_tints, error in zip(assignments, shape.parts, tints, colour_errors)
             ],
             "timings_ms": timings,
             "models": self.model_hashes,
         }
+
+
+def _listed(tint: Tint | None) -> list[float] | None:
+    return None if tint is None else list(tint)
 
 
 @dataclass

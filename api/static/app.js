@@ -203,7 +203,8 @@ function materialButton(m, rank) {
   button.className = "material";
   const img = document.createElement("img");
   img.className = "swatch";
-  img.src = `/materials/${m.material_id}/swatch.png`;  // public: no key, cached by the browser
+  // public: no key, cached by the browser; in the result's colour when the colour match tinted it
+  img.src = `/materials/${m.material_id}/swatch.png` + (m.tint ? `?tint=${m.tint.join(",")}` : "");
   img.alt = "";
   img.width = img.height = 48;
   const name = document.createElement("span");
@@ -218,7 +219,8 @@ function materialButton(m, rank) {
 function partRow(p) {
   const tr = document.createElement("tr");
   tr.dataset.part = p.name;
-  const part = { name: p.name, current: 0, ranked: [{ material_id: p.material_id, material_name: p.material_name, category: p.category }, ...p.alternatives] };
+  const chosen = { material_id: p.material_id, material_name: p.material_name, category: p.category, tint: p.tint };
+  const part = { name: p.name, current: 0, ranked: [chosen, ...p.alternatives] };
   part.buttons = part.ranked.map((m, k) => {
     const button = materialButton(m, k);
     button.addEventListener("click", () => chooseMaterial(part, k));

@@ -70,4 +70,7 @@ def test_the_orange_chair_comes_back_orange(pipeline):
     untinted = next(p for p in library["parts"] if p["name"] == "SheenChair_fabric")
     assert fabric["material_id"] == untinted["material_id"] and untinted["tint"] is None
     assert fabric["tint"] is not None
+    # each alternative in the photo's colour too (its own gain), shown so by the web page's swatches
+    assert any(alt["tint"] is not None for alt in fabric["alternatives"])
+    assert all(alt["tint"] is None for alt in untinted["alternatives"])
     assert fabric["colour_error"] < 8 < untinted["colour_error"]

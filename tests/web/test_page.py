@@ -76,6 +76,7 @@ def _check_material_switch(found: dict, tmp_path) -> None:
         "swatches"
     ]
     assert all(s["src"].startswith("/materials/") for s in found["swatches"])
+    assert any("?tint=" in s["src"] for s in found["swatches"])  # in the colours the result gave them
     chosen = {part: c["names"][0] for part, c in choices.items()}
     for part, c in choices.items():
         assert f"{part}: {c['names'][1]}" in found["variants"]

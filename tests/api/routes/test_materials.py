@@ -30,3 +30,17 @@ def test_unknown_material_is_a_404(client):
     r = client.get("/materials/oak/swatch.png")
     assert r.status_code == 422 and r.json()["error"]["code"] == "invalid_request"
     assert "/materials/{material_id}/swatch.png" in client.get("/openapi.json").json()["paths"]
+
+
+def test_a_tinted_swatch_shows_the_result_colour(client):
+    """The parts table shows a tinted material as the result has it: ?tint= the report's gains."""
+    plain = Image.open(io.BytesIO(client.get("/materials/3/swatch.png").content)).convert("RGBA")
+    r = client.get("/materials/3/swatch.png?tint=2,1,0.5")
+    assert r.status_code == 200 and r.headers["etag"] != client.get("/materials/3/swatch.png").headers["etag"]
+    tinted = Image.open(io.BytesIO(r.content)).convert("RGBA")
+    a, b = plain.getpixel((48, 48)), tinted.getpixel((48, 48))
+    assert b[0] >= a[0] and b[2] < a[2]  # redder, less blue
+    for bad in ("2,1", "2,1,x", "9,1,1", "0.1,1,1"):
+        r = client.get(f"/materials/3/swatch.png?tint={bad}")
+        assert r.status_code == 422 and r.json()["error"]["code"] == "invalid_tint", bad
+        assert r.json()["error"]["field"] == "tint"
