@@ -94,7 +94,7 @@ models-object-mask: setup-train $(WORLD)  ## the learned object mask: renders se
 	$(PY) -m training.object_mask --train 16000 --val 500 --epochs 10 --out runs/object_mask --export models/object_mask.onnx
 
 models-material: setup-train $(WORLD)  ## the material network: pretrained backbone, Settings 1-3 heads, colour rule (Setting 3 ships)
-	$(TMT) train material --data data/chair data/table data/bed --out runs/material --steps 6000 --copies 2 --workers 2
+	$(TMT) train material --data data/chair data/table data/bed --out runs/material --steps 6000 --copies 2 --workers 2 --context-noise 0.25 --members 3
 	$(TMT) export material --run runs/material --setting 3 --out models/material.onnx
 
 models-translation-%: setup-train data/pairs-%/split.json  ## retrain and export one category's translation network

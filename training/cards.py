@@ -37,8 +37,11 @@ WHAT = {
         "bed's mattress, pillow, blanket, headboard or frame; all zero when unknown) and the region's Lab mean and "
         "spread (`tmt.vision.regions`); this head maps it through an MLP to the 128-D embedding and reads the 5 material "
         "categories and the 600 library materials from it; trained in the paper's Setting 3 (metric learning with "
-        "the triplet and similarity losses over the perceptual distance matrix D, then L_cat + L_mat + L_dis). "
-        "The pipeline scores each material by its category's and its own probability and by its reference colour's "
+        "the triplet and similarity losses over the perceptual distance matrix D, then L_cat + L_mat + L_dis), with "
+        "a quarter of the training regions' part groups swapped for another group the same place can have "
+        "(`context_noise`: in the pipeline the group is the shape's label on the photo, not the photographed "
+        "object's). The file is three such heads from successive seeds, their outputs averaged in one graph "
+        "(`members`; training time is the three heads'). The pipeline scores each material by its category's and its own probability and by its reference colour's "
         "distance to the region's colour (`services.material_rule`; beta and sigma in the sidecar's colour_rule)."
     ),
     "material_backbone": (

@@ -79,6 +79,30 @@ def test_part_context_is_the_labels_material_group():
     assert context[0].sum() == context[1].sum() == 1.0 and context[2].sum() == 0.0  # unknown: no group
 
 
+
+def test_context_swap_moves_a_share_of_groups_to_what_the_same_place_can_be():
+    import torch
+
+    from tmt.vision.regions import POOLED_CHANNELS
+    from training.material.head import swap_context
+
+    back = "chair/chair_back/back_surface/back_surface_vertical_bar"  # slats
+    labels = [back] * 600 + ["bed/bed_sleep_area/mattress"] * 200 + [None] * 200
+    category = ["chair"] * 600 + ["bed"] * 400
+    context = torch.from_numpy(np.concatenate([part_context(c, [lab]) for c, lab in zip(category, labels)]))
+    x = torch.cat([torch.rand(len(labels), POOLED_CHANNELS), context, torch.rand(len(labels), 6)], dim=1)
+    swapped = swap_context(x, 0.25, np.random.default_rng(0))
+    groups = swapped[:, POOLED_CHANNELS : POOLED_CHANNELS + len(MATERIAL_GROUPS)]
+    now = [MATERIAL_GROUPS[int(g)] for g in groups[:600].argmax(1)]
+    moved = np.mean([g != "chair/slats" for g in now])
+    assert 0.2 < moved < 0.3  # about the share asked for
+    assert set(now) == {"chair/slats", "chair/upholstery", "chair/frame"}  # a back's bars may be a padded back
+    assert torch.equal(groups[600:800], context[600:800])  # a mattress stays a mattress
+    assert torch.equal(groups.sum(1)[:800], torch.ones(800)) and groups[800:].sum() == 0  # one-hot; none stays none
+    assert torch.equal(swapped[:, :POOLED_CHANNELS], x[:, :POOLED_CHANNELS]) and torch.equal(swapped[:, -6:], x[:, -6:])
+    assert torch.equal(x[:, POOLED_CHANNELS : POOLED_CHANNELS + len(MATERIAL_GROUPS)], context)  # the input is not changed
+
+
 def test_photo_degradation_is_seeded_and_off_at_zero():
     rgb = np.random.default_rng(0).integers(0, 255, (64, 64, 3), dtype=np.uint8)
     assert photo_degrade(rgb, np.random.default_rng(1), 0.0)[0] is rgb
@@ -158,6 +182,34 @@ def test_export_gives_the_service_a_working_predictor(run, tmp_path):
     region = to_lab(np.array([[[150, 90, 40]]], np.uint8))[0, 0]
     if sidecar["colour_rule"]["sigma"]:
         assert np.linalg.norm(lab[probs[0].argmax()] - region) <= np.linalg.norm(lab[plain[0].argmax()] - region)
+
+
+def test_an_ensemble_averages_its_members_and_exports_as_one_graph(run, tmp_path):
+    import torch
+
+    from training.material.fit import library_arrays
+    from training.material.head import HeadTrainConfig, load_head, train_ensemble
+
+    _, out, _ = run
+    train = FeatureSet.load(out / "features_train.npz")
+    D, material_category = library_arrays()
+    config = HeadTrainConfig(setting=3, steps=30, seed=5, context_noise=0.25)
+    ensemble = train_ensemble(train, tmp_path / "setting3", config, D, material_category, members=2)
+    first, _ = load_head(tmp_path / "setting3" / "member0" / "model.pt")
+    second, second_ckpt = load_head(tmp_path / "setting3" / "member1" / "model.pt")
+    assert second_ckpt["train_config"]["seed"] == 6  # successive seeds
+    x = torch.from_numpy(train.x[:8])
+    with torch.no_grad():
+        both = [first(x), second(x)]
+        expected = [(a + b) / 2 for a, b in zip(*both)]
+        loaded, ckpt = load_head(tmp_path / "setting3" / "model.pt")
+        for got in (ensemble(x), loaded(x)):
+            assert all(torch.allclose(g, e, atol=1e-6) for g, e in zip(got, expected))
+    assert ckpt["train_config"]["members"] == 2 and not torch.allclose(both[0][1], both[1][1])
+    (tmp_path / "setting3" / "rule.json").write_text((out / "setting3" / "rule.json").read_text())
+    sidecar = export_head(tmp_path / "setting3" / "model.pt", tmp_path / "material.onnx", run_dir=out)
+    assert sidecar["parity"]["outputs"]["material_logits"]["max_abs"] < 1e-4
+    assert sidecar["training"]["config"]["members"] == 2
 
 
 def test_finetune_trains_the_top_stage_resumes_and_exports_it(run, tmp_path):

@@ -25,6 +25,8 @@ def _fit_material(args: argparse.Namespace) -> int:
         workers=args.workers,
         seed=args.seed,
         head_seed=args.head_seed,
+        context_noise=args.context_noise,
+        members=args.members,
         log=lambda line: print(line, file=sys.stderr, flush=True),
     )
     print(json.dumps({k: summary[k] for k in ("regions", "regions_per_material", "floors", "settings")}, indent=2))
@@ -69,6 +71,15 @@ def add_train_parser(train_subparsers: argparse._SubParsersAction) -> None:
     fit.add_argument("--workers", type=_positive, default=2, help="processes computing descriptors")
     fit.add_argument("--seed", type=int, default=0)
     fit.add_argument("--head-seed", type=int, default=None, help="the heads' seed (default: --seed); the descriptors keep --seed's")
+    fit.add_argument(
+        "--context-noise",
+        type=float,
+        default=0.0,
+        help="share of training regions whose part group is swapped for another the same place can have (head.SWAPPABLE)",
+    )
+    fit.add_argument(
+        "--members", type=_positive, default=1, help="Setting 3 heads trained from successive seeds, averaged as one"
+    )
     fit.add_argument("--keep-maps", action="store_true", help="keep each view's stride-16 map for `tmt train material-tune`")
     fit.set_defaults(func=_fit_material)
     tune = train_subparsers.add_parser(

@@ -33,7 +33,7 @@ from training.material.head import (
     MaterialHead,
     load_head,
     predict_logits,
-    train_head,
+    train_ensemble,
 )
 
 BETAS = (0.25, 0.5, 1.0)
@@ -125,6 +125,8 @@ def fit_material(
     workers: int = 2,
     seed: int = 0,
     head_seed: int | None = None,
+    context_noise: float = 0.0,
+    members: int = 1,
     log=print,
 ) -> dict:
     from training.material.backbone import export_backbone
@@ -162,8 +164,11 @@ def fit_material(
         if (run / "model.pt").exists():
             model, _ = load_head(run / "model.pt")
         else:
-            config = HeadTrainConfig(setting=setting, steps=steps, seed=seed if head_seed is None else head_seed)
-            model = train_head(train, run, config, D, material_category, log=lambda r: log(record_text(r)))
+            config = HeadTrainConfig(
+                setting=setting, steps=steps, seed=seed if head_seed is None else head_seed, context_noise=context_noise
+            )
+            emit = lambda r: log(record_text(r))
+            model = train_ensemble(train, run, config, D, material_category, members=members if setting == 3 else 1, log=emit)
         rule = tune_rule(model, val, material_category, material_lab, D)
         plain = rule_probs(model, test, material_category, material_lab, 1.0, None).argmax(1)
         ruled = rule_probs(model, test, material_category, material_lab, rule["beta"], rule["sigma"]).argmax(1)

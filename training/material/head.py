@@ -13,13 +13,15 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
+from tmt.data.assign import MATERIAL_GROUPS
+from tmt.vision.regions import POOLED_CHANNELS
 from training.common import save_checkpoint, start_run, write_json
 from training.material.losses import (
     LossWeights,
@@ -54,6 +56,11 @@ class HeadTrainConfig:
     class_lr: float = 1e-3  # Adam
     weight_decay: float = 1e-4
     feature_noise: float = 0.1  # Gaussian noise on the standardised descriptor, a regulariser
+    # Share of training regions whose part group is swapped for another that the same place can have. At run time the
+    # group comes from the shape's label that P̂_s puts on the photo, not from the photographed object: a sofa's
+    # fabric back read through a spindle-back shape is "slats", which the world only ever made of wood, metal or
+    # plastic. Without the swap the head learns that a group rules out categories whatever the pixels show.
+    context_noise: float = 0.0
     weights: LossWeights = field(default_factory=LossWeights)
     triplets_per_reference: int = 8
     seed: int = 0
@@ -96,6 +103,23 @@ class MaterialHead(nn.Module):
         return self.category_head(embedding), self.material_head(embedding), embedding
 
 
+class HeadEnsemble(nn.Module):
+    """Heads trained alike from different seeds, read as one: their logits and embeddings averaged.
+
+    Two heads trained alike disagree on a real photo's part often enough to move the real-photo score by
+    five points (docs/ablations.md); their average is steadier than either and costs a few matrix products.
+    """
+
+    def __init__(self, members: list[MaterialHead]) -> None:
+        super().__init__()
+        self.members = nn.ModuleList(members)
+        self.config = members[0].config
+
+    def forward(self, region: torch.Tensor):
+        outs = [member(region) for member in self.members]
+        return tuple(torch.stack([o[k] for o in outs]).mean(0) for k in range(3))
+
+
 @dataclass
 class FeatureSet:
     x: np.ndarray  # (N, D) float32 descriptors
@@ -129,6 +153,43 @@ class FeatureSet:
 
     def __len__(self) -> int:
         return len(self.material)
+
+
+# The groups a shape's label can put on a photographed part made another way: a sofa's padded back read as a
+# spindle-back chair's slats, a leather arm as a wooden armrest, a padded headboard as the bed's frame. Hardware,
+# mattresses, pillows and blankets are what they are whichever shape is dressed.
+SWAPPABLE = {"chair": ("upholstery", "slats", "frame"), "table": ("top", "cabinet", "frame"), "bed": ("headboard", "frame")}
+
+
+def _swap_targets() -> list[np.ndarray]:
+    """For each part group, the indices of the groups it may be swapped for (none for a fixed group)."""
+    index = {g: i for i, g in enumerate(MATERIAL_GROUPS)}
+    out = []
+    for group in MATERIAL_GROUPS:
+        category, name = group.split("/")
+        peers = SWAPPABLE.get(category, ())
+        out.append(np.array([index[f"{category}/{p}"] for p in peers if p != name] if name in peers else [], np.int64))
+    return out
+
+
+def swap_context(x: torch.Tensor, share: float, rng: np.random.Generator) -> torch.Tensor:
+    """A copy of a batch of raw descriptors with ``share`` of the part contexts moved to another group of their
+    category that the same place in a piece can have (``SWAPPABLE``; ``HeadTrainConfig.context_noise``). Regions
+    without a context or of a fixed group keep theirs."""
+    columns = slice(POOLED_CHANNELS, POOLED_CHANNELS + len(MATERIAL_GROUPS))
+    context = x[:, columns]
+    rows = np.flatnonzero((context.sum(1) > 0).numpy() & (rng.random(len(x)) < share))
+    if len(rows) == 0:
+        return x
+    targets = _swap_targets()
+    x = x.clone()
+    for row in rows:
+        group = int(context[row].argmax())
+        if len(targets[group]) == 0:
+            continue
+        x[row, columns] = 0.0
+        x[row, POOLED_CHANNELS + int(rng.choice(targets[group]))] = 1.0
+    return x
 
 
 def cosine_lr(step: int, start: int, end: int, base: float) -> float:
@@ -169,6 +230,7 @@ def train_head(
     weights = config.weights
     n_metric = round(config.steps * config.metric_fraction) if config.setting == 3 else 0
     by_material = {int(m): np.flatnonzero(train_set.material == m) for m in np.unique(train_set.material)}
+    has_context = train_set.x.shape[1] == POOLED_CHANNELS + len(MATERIAL_GROUPS) + 6
     if n_metric:
         triplets = sample_material_triplets(
             D, material_categories, materials=np.array(sorted(by_material)), per_reference=config.triplets_per_reference, rng=rng
@@ -189,7 +251,10 @@ def train_head(
             lr = cosine_lr(step, n_metric, config.steps, config.class_lr)
         for group in optimizer.param_groups:
             group["lr"] = lr
-        cat_logits, mat_logits, embedding = model(x_all[idx])
+        batch = x_all[idx]
+        if config.context_noise > 0 and has_context:
+            batch = swap_context(batch, config.context_noise, rng)
+        cat_logits, mat_logits, embedding = model(batch)
         if metric:
             # B^A: the batch's own triplets (rows 3k, 3k+1, 3k+2), which are triplets of A^M by construction.
             # Searching all B^3 index triples for more costs more than the step itself on these CPUs.
@@ -219,11 +284,58 @@ def train_head(
     return model
 
 
-def load_head(path: str | Path) -> tuple[MaterialHead, dict]:
+def train_ensemble(
+    train_set: FeatureSet,
+    out_dir: str | Path,
+    config: HeadTrainConfig,
+    D: np.ndarray,
+    material_categories: np.ndarray,
+    *,
+    members: int,
+    log=None,
+) -> MaterialHead | HeadEnsemble:
+    """``members`` heads with seeds ``config.seed``, ``config.seed + 1``, ... (each in ``member{k}/``, resumed
+    when there), kept together in ``out_dir/model.pt``. One member is ``train_head`` itself."""
+    out_dir = Path(out_dir)
+    if members == 1:
+        return train_head(train_set, out_dir, config, D, material_categories, log=log)
+    heads, checkpoints = [], []
+    for k in range(members):
+        member_dir = out_dir / f"member{k}"
+        if not (member_dir / "model.pt").exists():
+            train_head(train_set, member_dir, replace(config, seed=config.seed + k), D, material_categories, log=log)
+        head, ckpt = load_head(member_dir / "model.pt")
+        heads.append(head)
+        checkpoints.append(ckpt)
+    first = checkpoints[0]
+    save_checkpoint(
+        out_dir / "model.pt",
+        {
+            "members": [c["state_dict"] for c in checkpoints],
+            "head_config": first["head_config"],
+            "train_config": {**first["train_config"], "members": members},
+            "train_s": round(sum(c.get("train_s", 0.0) for c in checkpoints), 1),
+            "train_samples": first.get("train_samples"),
+        },
+    )
+    write_json(out_dir / "config.json", {"setting": config.setting, "steps": config.steps, "members": members})
+    return HeadEnsemble(heads).eval()
+
+
+def load_head(path: str | Path) -> tuple[MaterialHead | HeadEnsemble, dict]:
+    """A head or, for a checkpoint of several members (``train_ensemble``), their ensemble."""
     from training.common import load_checkpoint
 
     ckpt = load_checkpoint(path)
-    model = MaterialHead(HeadConfig(**ckpt["head_config"]))
+    config = HeadConfig(**ckpt["head_config"])
+    if "members" in ckpt:
+        heads = []
+        for state in ckpt["members"]:
+            head = MaterialHead(config)
+            head.load_state_dict(state)
+            heads.append(head.eval())
+        return HeadEnsemble(heads).eval(), ckpt
+    model = MaterialHead(config)
     model.load_state_dict(ckpt["state_dict"])
     return model.eval(), ckpt
 
