@@ -54,9 +54,7 @@ def test_published_and_compressed_sofa_give_the_same_parts_and_materials(pipelin
     draco = tmp_path / "GlamVelvetSofa_draco.glb"
     subprocess.run([str(REPO / "node_modules" / ".bin" / "gltf-transform"), "draco", str(published), str(draco)],
                    check=True, capture_output=True, timeout=120)
-    # The customer's photo of the pink sofa in a room (the learned object mask cuts it out whole). The
-    # studio product photo of the same sofa comes back plastic: the material network reads its smooth
-    # velvet as matte plastic (0.85), issue 13's open point.
+    # The customer's photo of the pink sofa in a room (the learned object mask cuts it out whole).
     a = _transfer(pipeline, tmp_path, "velvet_sofa_pink_customer.jpg", published)
     b = _transfer(pipeline, tmp_path, "velvet_sofa_pink_customer.jpg", draco)
     assert [p["name"] for p in a["parts"]] == [p["name"] for p in b["parts"]]
@@ -66,6 +64,9 @@ def test_published_and_compressed_sofa_give_the_same_parts_and_materials(pipelin
     assert by_name["GlamVelvetSofa_legs"]["label_source"] == "name"
     assert by_name["GlamVelvetSofa_fabric"]["label_source"] == "geometry"
     assert by_name["GlamVelvetSofa_fabric"]["category"] == "fabric"
+    # The product photo of the same sofa (a studio room, a striped rug): its velvet comes back fabric as well.
+    product = _transfer(pipeline, tmp_path, "velvet_sofa_pink_product.jpg", published)
+    assert {p["name"]: p for p in product["parts"]}["GlamVelvetSofa_fabric"]["category"] == "fabric"
     # Draco quantises positions: the materials may differ where a score is close, most must not.
     same = np.mean([p["material_id"] == q["material_id"] for p, q in zip(a["parts"], b["parts"])])
     assert same >= 2 / 3
