@@ -78,7 +78,7 @@ def add_train_parser(train_subparsers: argparse._SubParsersAction) -> None:
         help="share of training regions whose part group is swapped for another the same place can have (head.SWAPPABLE)",
     )
     fit.add_argument(
-        "--members", type=_positive, default=1, help="Setting 3 heads trained from successive seeds, averaged as one"
+        "--members", type=_positive, default=1, help="heads per Setting trained from successive seeds, averaged as one"
     )
     fit.add_argument("--keep-maps", action="store_true", help="keep each view's stride-16 map for `tmt train material-tune`")
     fit.set_defaults(func=_fit_material)

@@ -168,7 +168,7 @@ def fit_material(
                 setting=setting, steps=steps, seed=seed if head_seed is None else head_seed, context_noise=context_noise
             )
             emit = lambda r: log(record_text(r))
-            model = train_ensemble(train, run, config, D, material_category, members=members if setting == 3 else 1, log=emit)
+            model = train_ensemble(train, run, config, D, material_category, members=members, log=emit)
         rule = tune_rule(model, val, material_category, material_lab, D)
         plain = rule_probs(model, test, material_category, material_lab, 1.0, None).argmax(1)
         ruled = rule_probs(model, test, material_category, material_lab, rule["beta"], rule["sigma"]).argmax(1)
