@@ -41,8 +41,9 @@ WHAT = {
         "a quarter of the training regions' part groups swapped for another group the same place can have "
         "(`context_noise`: in the pipeline the group is the shape's label on the photo, not the photographed "
         "object's). The file is three such heads from successive seeds, their outputs averaged in one graph "
-        "(`members`; training time is the three heads'). The pipeline scores each material by its category's and its own probability and by its reference colour's "
-        "distance to the region's colour (`services.material_rule`; beta and sigma in the sidecar's colour_rule)."
+        "(`members`; training time is the three heads'). The pipeline scores each material by its category's and "
+        "its own probability and by its reference colour's distance to the region's colour "
+        "(`services.material_rule`; beta and sigma in the sidecar's colour_rule)."
     ),
     "material_backbone": (
         "The material network's frozen feature extractor: EfficientNet-Lite0 up to its last MBConv block, with "

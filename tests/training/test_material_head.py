@@ -79,7 +79,6 @@ def test_part_context_is_the_labels_material_group():
     assert context[0].sum() == context[1].sum() == 1.0 and context[2].sum() == 0.0  # unknown: no group
 
 
-
 def test_context_swap_moves_a_share_of_groups_to_what_the_same_place_can_be():
     import torch
 

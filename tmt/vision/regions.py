@@ -23,6 +23,7 @@ BACKBONE_MEAN = 0.5  # EfficientNet-Lite's own normalisation: (rgb / 255 - 0.5) 
 BACKBONE_STD = 0.5
 COLOUR_STATS = ("L_mean", "a_mean", "b_mean", "L_std", "a_std", "b_std")
 POOLED_CHANNELS = 24 + 40 + 112 + 320  # the backbone's four maps, first in a descriptor
+CONTEXT = slice(POOLED_CHANNELS, POOLED_CHANNELS + len(MATERIAL_GROUPS))  # the part group, when a descriptor has one
 REGION_LAB = slice(-6, -3)  # the region's mean Lab colour: the colour statistics are always last
 
 

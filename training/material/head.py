@@ -21,7 +21,7 @@ import torch
 from torch import nn
 
 from tmt.data.assign import MATERIAL_GROUPS
-from tmt.vision.regions import POOLED_CHANNELS
+from tmt.vision.regions import CONTEXT
 from training.common import save_checkpoint, start_run, write_json
 from training.material.losses import (
     LossWeights,
@@ -172,23 +172,23 @@ def _swap_targets() -> list[np.ndarray]:
     return out
 
 
+SWAP_TARGETS = _swap_targets()
+
+
 def swap_context(x: torch.Tensor, share: float, rng: np.random.Generator) -> torch.Tensor:
     """A copy of a batch of raw descriptors with ``share`` of the part contexts moved to another group of their
     category that the same place in a piece can have (``SWAPPABLE``; ``HeadTrainConfig.context_noise``). Regions
     without a context or of a fixed group keep theirs."""
-    columns = slice(POOLED_CHANNELS, POOLED_CHANNELS + len(MATERIAL_GROUPS))
-    context = x[:, columns]
+    context = x[:, CONTEXT]
     rows = np.flatnonzero((context.sum(1) > 0).numpy() & (rng.random(len(x)) < share))
     if len(rows) == 0:
         return x
-    targets = _swap_targets()
     x = x.clone()
     for row in rows:
-        group = int(context[row].argmax())
-        if len(targets[group]) == 0:
-            continue
-        x[row, columns] = 0.0
-        x[row, POOLED_CHANNELS + int(rng.choice(targets[group]))] = 1.0
+        targets = SWAP_TARGETS[int(context[row].argmax())]
+        if len(targets):
+            x[row, CONTEXT] = 0.0
+            x[row, CONTEXT.start + int(rng.choice(targets))] = 1.0
     return x
 
 
@@ -230,7 +230,7 @@ def train_head(
     weights = config.weights
     n_metric = round(config.steps * config.metric_fraction) if config.setting == 3 else 0
     by_material = {int(m): np.flatnonzero(train_set.material == m) for m in np.unique(train_set.material)}
-    has_context = train_set.x.shape[1] == POOLED_CHANNELS + len(MATERIAL_GROUPS) + 6
+    has_context = train_set.x.shape[1] == CONTEXT.stop + 6  # descriptors with their part-context columns
     if n_metric:
         triplets = sample_material_triplets(
             D, material_categories, materials=np.array(sorted(by_material)), per_reference=config.triplets_per_reference, rng=rng
@@ -328,16 +328,15 @@ def load_head(path: str | Path) -> tuple[MaterialHead | HeadEnsemble, dict]:
 
     ckpt = load_checkpoint(path)
     config = HeadConfig(**ckpt["head_config"])
+
+    def head(state: dict) -> MaterialHead:
+        model = MaterialHead(config)
+        model.load_state_dict(state)
+        return model.eval()
+
     if "members" in ckpt:
-        heads = []
-        for state in ckpt["members"]:
-            head = MaterialHead(config)
-            head.load_state_dict(state)
-            heads.append(head.eval())
-        return HeadEnsemble(heads).eval(), ckpt
-    model = MaterialHead(config)
-    model.load_state_dict(ckpt["state_dict"])
-    return model.eval(), ckpt
+        return HeadEnsemble([head(state) for state in ckpt["members"]]).eval(), ckpt
+    return head(ckpt["state_dict"]), ckpt
 
 
 load_model = load_head  # the name ``tmt bench models`` looks up in each training module
