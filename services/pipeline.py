@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
 
@@ -28,6 +28,7 @@ from services.pose import PoseEstimate, estimate_pose
 from services.predict import head_arrays, predict_regions
 from services.previews import render_previews
 from services.projection import Projection, render_parts, semantic_projection
+from services.silhouette_legs import with_silhouette_legs
 from services.translation import Translation, translate
 from tmt.errors import InputError
 from tmt.labels import CATEGORIES, vocabulary
@@ -285,6 +286,8 @@ class TransferPipeline:
         done("projection")
 
         translation = translate(self.translation[shape_obj.category], projection.labels, prepared.rgb, prepared.mask)
+        legs = with_silhouette_legs(translation.segmentation, prepared.mask, shape_obj.category, [p.label for p in shape_obj.parts])
+        translation = replace(translation, segmentation=legs)
         done("translation")
 
         assignments, regions = self._predict(shape_obj, prepared, projection, translation, options.top_k)
