@@ -150,9 +150,13 @@ SIMPLIFICATIONS = {
             "Learnt from composites only: the generator's renders cut out by their true masks and set into drawn "
             "rooms (library textures on a perspective floor, rugs, walls with windows, pictures and curtains, other "
             "renders behind, occluders in front, contact and cast shadows), out-of-focus clutter or studio sweeps, "
-            "then the material network's camera degradations (`training.object_mask.composites`). No real photo "
+            "then the material network's camera degradations (`training.object_mask.composites`). 30 % of the "
+            "objects are redrawn lighter, in pastels or another hue (the renders are mostly mid-toned; real white "
+            "bedding and pale velvet came out with holes) and 20 % fill or overflow the frame. No real photo "
             "with a true mask is used in training; the hand-drawn boxes of `tests/data/real/object_boxes.json` "
-            "check it on real rooms."
+            "check it on real rooms (mean box IoU over the nine velvet-sofa photos 0.78, 0.70 at least; the "
+            "previous mask, without the recolouring, 0.70 and 0.38). The shipped run's wall time includes about "
+            "30 minutes stopped while another job had the cores; the same command took 26 minutes alone before."
         ),
         (
             "The grid is 56 cells across; GrabCut on the photo's colours gives back edges and thin legs, and "

@@ -78,10 +78,11 @@ def test_sofas_in_rooms_come_out_whole(object_probability):
     print("box IoU, main piece share (learned):", {Path(k).stem: tuple(round(v, 2) for v in s) for k, s in learned.items()})
     print("box IoU (colour separation):", {Path(k).stem: round(s[0], 2) for k, s in colour.items()})
     box_ious = [s[0] for s in learned.values()]
-    # Measured (session 11, models/object_mask.onnx): box IoU mean 0.69 (0.38-0.80, the lowest where a coffee
-    # table stands in front of a grey sofa), main piece 0.97-1.0; the colour separation alone 0.29.
-    assert float(np.mean(box_ious)) >= 0.62, learned
-    assert min(box_ious) >= 0.3, learned
+    # Measured (session 18, models/object_mask.onnx trained with recoloured objects): box IoU mean 0.78 (0.70-0.84;
+    # session 11's mask 0.69, 0.38 where a coffee table stands in front of a grey sofa), main piece 1.0; the colour
+    # separation alone 0.29.
+    assert float(np.mean(box_ious)) >= 0.72, learned
+    assert min(box_ious) >= 0.6, learned
     assert float(np.mean([s[1] for s in learned.values()])) >= 0.9, learned
     assert float(np.mean(box_ious)) > float(np.mean([s[0] for s in colour.values()])) + 0.3
 
@@ -116,7 +117,8 @@ def test_drawn_rooms_and_backdrops(views, library, object_probability):
             (studio_colour if drawn["scene"] == "studio" else room_colour).append(classic_iou)
     print(f"IoU rooms: learned {np.mean(room):.3f} vs colour {np.mean(room_colour):.3f} ({len(room)}); "
           f"studio: learned {np.mean(studio):.3f} vs colour {np.mean(studio_colour):.3f} ({len(studio)})")
-    # Measured (session 11): rooms 0.81 against 0.29 (19 pictures); studio 0.87 against 0.90 (5): where the
-    # two disagree on a backdrop the learned mask wins and is the coarser (docs/ablations.md).
+    # Measured (session 18, composites with recoloured objects): rooms 0.83 against 0.17 (18 pictures); studio 0.89
+    # against 0.65 (6); session 11: rooms 0.81 against 0.29, studio 0.87 against 0.90: where the two disagree on a
+    # backdrop the learned mask wins and is the coarser (docs/ablations.md).
     assert float(np.mean(room)) >= 0.75 and float(np.mean(room)) > float(np.mean(room_colour)) + 0.3
     assert len(studio) >= 3 and float(np.mean(studio)) >= float(np.mean(studio_colour)) - 0.08

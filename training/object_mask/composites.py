@@ -21,6 +21,7 @@ from tmt.render.backgrounds import sample_background
 from training.material.photo_aug import photo_degrade
 
 SCENE_WEIGHTS = {"studio": 0.25, "room": 0.55, "clutter": 0.2}
+RECOLOUR_SHARE = 0.3  # objects drawn in another colour (_recolour)
 MAX_SIDE = 256  # composites are drawn at this longest side, then letterboxed like a photo
 
 
@@ -184,6 +185,28 @@ def _paste(image: np.ndarray, cutout: Cutout, x: int, y: int, size: int) -> np.n
     return full
 
 
+def _recolour(rng, cutout: Cutout) -> Cutout:
+    """The object in another colour, its shading kept: the world's renders are mostly mid-toned, and
+    real photos show white bedding, cream plastic and pastel velvet that a net trained on them reads
+    as wall or window."""
+    if rng.random() >= RECOLOUR_SHARE:
+        return cutout
+    rgb = cutout.rgb.astype(np.float32)
+    grey = rgb.mean(axis=2, keepdims=True)
+    kind = rng.choice(["light", "pastel", "hue"], p=[0.4, 0.35, 0.25])
+    if kind == "hue":
+        hsv = cv2.cvtColor(cutout.rgb, cv2.COLOR_RGB2HSV)
+        hsv[..., 0] = (hsv[..., 0].astype(np.int32) + int(rng.integers(20, 160))) % 180
+        return Cutout(cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB), cutout.alpha)
+    # Lifted towards white: 255 - (255 - v) * k keeps the shading's contrast at a smaller scale.
+    k = rng.uniform(0.15, 0.5)
+    light = 255.0 - (255.0 - grey) * k
+    if kind == "pastel":
+        light = light * rng.uniform(0.75, 1.0, 3).astype(np.float32)
+    light = 0.8 * light + 0.2 * (255.0 - (255.0 - rgb) * k)  # a little of the material's own colour
+    return Cutout(np.clip(light, 0, 255).astype(np.uint8), cutout.alpha)
+
+
 def _shadow(rng, image: np.ndarray, alpha: np.ndarray) -> None:
     """The object's contact and cast shadow on the floor: background, darker."""
     h, w = image.shape[:2]
@@ -255,10 +278,10 @@ def make_composite(rng: np.random.Generator, cutouts, textures: Textures) -> tup
     aspect = float(np.exp(rng.uniform(np.log(0.6), np.log(2.2))))  # width / height, as photos come
     w, h = (MAX_SIDE, int(MAX_SIDE / aspect)) if aspect >= 1 else (int(MAX_SIDE * aspect), MAX_SIDE)
     image, horizon, kind = _scene(rng, textures, h, w)
-    obj = cutouts(rng)
+    obj = _recolour(rng, cutouts(rng))
     oh, ow = obj.rgb.shape[:2]
     # The object's size: its box fills 35-95 % of the picture along its tighter direction.
-    fill = rng.uniform(0.35, 0.95)
+    fill = rng.uniform(0.35, 0.95) if rng.random() < 0.8 else rng.uniform(0.95, 1.15)  # some fill the frame
     size = int(fill * min(h, w * oh / ow))
     size = max(size, 16)
     ow_px = int(size * ow / oh)
@@ -266,7 +289,8 @@ def make_composite(rng: np.random.Generator, cutouts, textures: Textures) -> tup
         x = int(rng.uniform(-0.1 * ow_px, w - 0.9 * ow_px))
     else:  # near the centre, as photographers frame
         x = int((w - ow_px) / 2 + rng.normal(0, 0.15) * max(w - ow_px, 1))
-    y_bottom = int(rng.uniform(max(horizon, size), h + 0.05 * size)) if kind == "room" else int(rng.uniform(size, h + 1))
+    low, high = (max(horizon, size), h + 0.05 * size) if kind == "room" else (size, h + 1)
+    y_bottom = int(rng.uniform(min(low, high - 1), high))  # a frame-filling object reaches the bottom
     y = min(y_bottom, h + size // 10) - size
     y = max(y, -size // 10)
     drawn = {"scene": kind, "fill": round(float(fill), 3), "distractors": 0, "occluder": False}
