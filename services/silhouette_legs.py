@@ -44,11 +44,13 @@ def thin_legs(mask: np.ndarray) -> np.ndarray:
     return legs
 
 
+def _is_base(category: str, label: str) -> bool:
+    return part_group(category, label) == BASE_GROUPS[category]
+
+
 def leg_label(category: str, labels: list[str]) -> str | None:
     """The label of the shape's legs: a base-group label naming a leg, else None."""
-    base = BASE_GROUPS[category]
-    legs = [lab for lab in dict.fromkeys(labels) if part_group(category, lab) == base and lab.rsplit("/", 1)[-1] == "leg"]
-    return legs[0] if legs else None
+    return next((lab for lab in labels if _is_base(category, lab) and lab.rsplit("/", 1)[-1] == "leg"), None)
 
 
 def with_silhouette_legs(segmentation: np.ndarray, mask: np.ndarray, category: str, labels: list[str]) -> np.ndarray:
@@ -64,9 +66,7 @@ def with_silhouette_legs(segmentation: np.ndarray, mask: np.ndarray, category: s
     # At the segmentation's size a leg may be under a pixel wide: keep any cell it covers a third of.
     cover = cv2.resize(legs.astype(np.float32), (size, size), interpolation=cv2.INTER_AREA) > 0.33
     vocab = vocabulary(category)
-    base = BASE_GROUPS[category]
-    present = [i for i in np.unique(segmentation).tolist() if i > 0]
-    base_ids = [i for i in present if part_group(category, vocab.path_of(i)) == base]
+    base_ids = [i for i in np.unique(segmentation[cover]).tolist() if i > 0 and _is_base(category, vocab.path_of(i))]
     on_base = np.isin(segmentation, base_ids)
     out = segmentation.copy()
     out[cover & ~on_base] = vocab.id_of(label)

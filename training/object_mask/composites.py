@@ -191,13 +191,13 @@ def _recolour(rng, cutout: Cutout) -> Cutout:
     as wall or window."""
     if rng.random() >= RECOLOUR_SHARE:
         return cutout
-    rgb = cutout.rgb.astype(np.float32)
-    grey = rgb.mean(axis=2, keepdims=True)
     kind = rng.choice(["light", "pastel", "hue"], p=[0.4, 0.35, 0.25])
     if kind == "hue":
         hsv = cv2.cvtColor(cutout.rgb, cv2.COLOR_RGB2HSV)
         hsv[..., 0] = (hsv[..., 0].astype(np.int32) + int(rng.integers(20, 160))) % 180
         return Cutout(cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB), cutout.alpha)
+    rgb = cutout.rgb.astype(np.float32)
+    grey = rgb.mean(axis=2, keepdims=True)
     # Lifted towards white: 255 - (255 - v) * k keeps the shading's contrast at a smaller scale.
     k = rng.uniform(0.15, 0.5)
     light = 255.0 - (255.0 - grey) * k
