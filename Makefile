@@ -105,9 +105,13 @@ models-segmentation-%: setup-train data/%/split.json  ## retrain and export one 
 	$(TMT) train segmentation --data data/$* --out runs/segmentation-$* --steps 500 --threads 1
 	$(TMT) export segmentation --checkpoint runs/segmentation-$*/model.pt --out models/segmentation_$*.onnx
 
+models-photo-segmentation-%: setup-train data/%/split.json  ## the pipeline's part segmentation of the photo for one category: a decoder on the material backbone's maps (~15 min)
+	$(TMT) train photo-segmentation --data data/$* --out runs/photo-segmentation-$* --steps 2500 --copies 3
+	$(TMT) export photo-segmentation --checkpoint runs/photo-segmentation-$*/model.pt --out models/photo_segmentation_$*.onnx
+
 ablations: setup-train data/pairs-chair/split.json  ## measure what the simplifications cost -> docs/ablations.md (~20 min; the material rows come from `make models-material`'s run)
 	$(PY) -m training.ablations material --run runs/material
 	$(PY) -m training.ablations translation --data data/pairs-chair --steps 300
 
-models: models-pose models-labeller models-object-mask models-material models-translation-chair models-translation-table models-translation-bed models-segmentation-chair models-segmentation-table models-segmentation-bed  ## retrain every model
+models: models-pose models-labeller models-object-mask models-material models-translation-chair models-translation-table models-translation-bed models-segmentation-chair models-segmentation-table models-segmentation-bed models-photo-segmentation-chair models-photo-segmentation-table models-photo-segmentation-bed  ## retrain every model
 	$(PY) -m training.cards models

@@ -1,13 +1,13 @@
 """Material assignment from the two (colour, segmentation) pairs (paper section 4.3).
 
-A part whose label appears in the translated segmentation P̂_s takes the prediction made on
-the exemplar pair (P_c, P̂_s), averaged over its sub-regions weighted by area and blended with the
-prediction on the photo region it covers at the estimated pose (its projection warped onto the
-photo's silhouette, ``services.photo_alignment``; ``PHOTO_SHARE``); a part the exemplar lacks takes
-the photo region's prediction alone, else the one made on the projection pair (Ô_c, O_s). A part hidden
-in the projection as well inherits from a visible part with the same label, else the same
-material group (legs with legs, frame with frame), else the whole object's mean, so every
-part gets a material.
+A label's parts read the photo three ways: the exemplar pair (P_c, P̂_s), its sub-regions' predictions
+averaged by area; the photo region they cover at the estimated pose (the projection warped onto the
+photo's silhouette, ``services.photo_alignment``); and the photo's own segmentation's segment of the label
+(``services.photo_segmentation``). Each reading that has the label votes with its share (``SEGMENT_SHARE``
+for the segmentation, the rest split by ``PHOTO_SHARE``). A part no photo reading has takes the
+prediction made on the projection pair (Ô_c, O_s). A part hidden in the projection as well inherits from
+a visible part with the same label, else the same material group (legs with legs, frame with frame),
+else the whole object's mean, so every part gets a material.
 """
 
 from __future__ import annotations
@@ -25,6 +25,11 @@ PHOTO_PROJECTION = "photo_projection"
 # Chosen on tmt eval and tmt eval --real (docs/ablations.md): P̂_s alone puts a label on the wrong pixels
 # often enough that a real photo's colour comes back 12.5 CIEDE2000 off, blended (pooled by label) 9.2.
 PHOTO_SHARE = 0.5
+PHOTO_SEGMENTATION = "photo_segmentation"
+# The share of the photo's own segmentation (services.photo_segmentation) in a label's prediction; the rest
+# is split as above between P̂_s and the photo region at the pose. Chosen on tmt eval and tmt eval --real
+# (docs/ablations.md, session 19): 0.5 and 0.67 tie on synthetic pairs, 0.67 is a point better on real photos.
+SEGMENT_SHARE = 0.67
 
 
 @dataclass
@@ -72,6 +77,7 @@ def assign_parts(
     top_k: int = 3,
     photo_regions: dict[int, list[RegionPrediction]] | None = None,
     material_category: np.ndarray | None = None,
+    segment_regions: dict[str, list[RegionPrediction]] | None = None,
 ) -> list[PartAssignment]:
     """Choose a material for every part.
 
@@ -84,21 +90,29 @@ def assign_parts(
         (pooled over the parts of each label).
     material_category : (M,) each material's category index. Given, a part takes the most probable
         category first (its materials' summed probability), then that category's best material.
+    segment_regions : label path -> predictions on the photo segmentation's segment of that label.
     """
     # The photo regions pooled by label, as P̂_s's are: parts of one label (four legs) keep one material.
     photo_regions = photo_regions or {}
     photo_by_label: dict[str, list[RegionPrediction]] = {}
     for index, regions in photo_regions.items():
         photo_by_label.setdefault(parts[index][1], []).extend(regions)
+    segment_regions = segment_regions or {}
     chosen: list[tuple[np.ndarray, str] | None] = []
     for index, (_, label) in enumerate(parts):
+        votes = []  # (weight, probabilities) from each source that has the label
         if exemplar_regions.get(label):
-            probs = _weighted(exemplar_regions[label])
-            if photo_by_label.get(label):
-                probs = (1.0 - PHOTO_SHARE) * probs + PHOTO_SHARE * _weighted(photo_by_label[label])
-            chosen.append((probs, EXEMPLAR_PAIR))
-        elif photo_regions.get(index):  # then its label has pooled photo regions too
-            chosen.append((_weighted(photo_by_label[label]), PHOTO_PROJECTION))
+            votes.append(((1.0 - SEGMENT_SHARE) * (1.0 - PHOTO_SHARE), _weighted(exemplar_regions[label])))
+        if SEGMENT_SHARE > 0 and segment_regions.get(label):
+            votes.append((SEGMENT_SHARE, _weighted(segment_regions[label])))
+        # A part with no region of its own at the pose still shares its label's (one material per label).
+        if photo_by_label.get(label) and (votes or photo_regions.get(index)):
+            votes.append(((1.0 - SEGMENT_SHARE) * PHOTO_SHARE, _weighted(photo_by_label[label])))
+        if votes:
+            total = sum(w for w, _ in votes)
+            probs = sum(w * p for w, p in votes) / total
+            source = EXEMPLAR_PAIR if exemplar_regions.get(label) else PHOTO_PROJECTION if photo_by_label.get(label) else PHOTO_SEGMENTATION
+            chosen.append((probs, source))
         elif projection_regions.get(index):
             chosen.append((_weighted(projection_regions[index]), PROJECTION_PAIR))
         else:

@@ -24,8 +24,14 @@ from services.object_mask import OBJECT_MASK, Objectness, objectness
 from services.oversegment import material_regions, superpixels
 from services.photo import PreparedPhoto, load_photo, prepare_photo, separate_object_with_source
 from services.photo_alignment import align_parts
+from services.photo_segmentation import (
+    label_segments,
+    nearest_shape_label,
+    segment_maps,
+    segmentation_model_name,
+)
 from services.pose import PoseEstimate, estimate_pose
-from services.predict import head_arrays, predict_regions
+from services.predict import backbone_maps, head_arrays, predict_regions
 from services.previews import render_previews
 from services.projection import Projection, render_parts, semantic_projection
 from services.silhouette_legs import with_silhouette_legs
@@ -72,6 +78,7 @@ MODEL_NAMES = tuple(
             PART_LABELLER,
             OBJECT_MASK,
             *(f"translation_{c}" for c in CATEGORIES),
+            *(segmentation_model_name(c) for c in CATEGORIES),
         )
     )
 )
@@ -359,21 +366,27 @@ class TransferPipeline:
 
     def _predict(self, shape: Shape, prepared, projection, translation, top_k: int):
         """Predictions on both pairs and on the photo regions of the parts P̂_s lacks, then the assignment rule."""
-        regions = pair_regions(shape, prepared, projection, translation)
         backbone = self.model(self._backbone_name(EXEMPLAR_PREDICTOR))
+        maps = backbone_maps(backbone, prepared.rgb)  # once: the segmenter and every photo region read them
+        size = translation.segmentation.shape[0]
+        segmentation = segment_maps(self.model(segmentation_model_name(shape.category)), maps, resize_mask(prepared.mask, size))
+        segmentation = with_silhouette_legs(segmentation, prepared.mask, shape.category, [p.label for p in shape.parts])
+        regions = pair_regions(shape, prepared, projection, translation, segmentation)
         photo_labels = [shape.parts[i].label for i in regions.photo_parts]
-        on_photo = predict_regions(  # one backbone run for both kinds of photo region
+        on_photo = predict_regions(  # one backbone run for the three kinds of photo region
             self.model(EXEMPLAR_PREDICTOR), prepared.rgb, prepared.mask,  # the mask at the photo's size
-            regions.exemplar_masks + regions.photo_masks,
-            backbone=backbone, category=shape.category, labels=regions.exemplar_labels + photo_labels,
+            regions.exemplar_masks + regions.photo_masks + regions.segment_masks,
+            backbone=backbone, category=shape.category,
+            labels=regions.exemplar_labels + photo_labels + regions.segment_labels, maps=maps,
         )
-        n_exemplar = len(regions.exemplar)
+        n_exemplar, n_photo = len(regions.exemplar), len(regions.photo_parts)
         projection_probs = predict_regions(
             self.model(PROJECTION_PREDICTOR), translation.color, regions.projection_object, regions.projection_masks,
             backbone=self.model(self._backbone_name(PROJECTION_PREDICTOR)), category=shape.category, labels=regions.projection_labels,
         )
         assignments = assign_from(
-            shape, regions, on_photo[:n_exemplar], projection_probs, top_k, photo_probs=on_photo[n_exemplar:],
+            shape, regions, on_photo[:n_exemplar], projection_probs, top_k,
+            photo_probs=on_photo[n_exemplar : n_exemplar + n_photo], segment_probs=on_photo[n_exemplar + n_photo :],
             material_category=head_arrays(self.model(EXEMPLAR_PREDICTOR))[0],
         )
         return assignments, regions
@@ -443,13 +456,16 @@ class PairRegions:
     projection_labels: list[str]  # the label path of each visible part
     photo_parts: list[int] = field(default_factory=list)  # visible parts that cover the photo at the pose
     photo_masks: list[np.ndarray] = field(default_factory=list)  # their photo regions (the aligned projection)
+    segment_labels: list[str] = field(default_factory=list)  # the labels the photo's own segmentation finds
+    segment_masks: list[np.ndarray] = field(default_factory=list)  # and their segments
 
     @property
     def exemplar_masks(self) -> list[np.ndarray]:
         return [r.mask for r in self.exemplar]
 
 
-def pair_regions(shape: Shape, prepared, projection, translation) -> PairRegions:
+def pair_regions(shape: Shape, prepared, projection, translation, segmentation: np.ndarray | None = None) -> PairRegions:
+    """``segmentation``: the photo's own label map at the translation's size (``services.photo_segmentation``)."""
     size = translation.segmentation.shape[0]
     photo_rgb = resize_rgb(prepared.rgb, size)
     photo_mask = resize_mask(prepared.mask, size)
@@ -470,6 +486,15 @@ def pair_regions(shape: Shape, prepared, projection, translation) -> PairRegions
             if mask.sum() >= MIN_REGION_PX:
                 photo_parts.append(i)
                 photo_masks.append(mask)
+    # The photo's own segmentation, for the labels the shape has.
+    segment_labels, segment_masks = [], []
+    if segmentation is not None:
+        shape_labels = sorted({p.label for p in shape.parts})
+        for label_id, mask in label_segments(segmentation, MIN_REGION_PX):
+            label = nearest_shape_label(vocab.path_of(label_id), shape_labels)
+            if label is not None:
+                segment_labels.append(label)
+                segment_masks.append(mask)
     return PairRegions(
         segments,
         photo_mask,
@@ -481,18 +506,29 @@ def pair_regions(shape: Shape, prepared, projection, translation) -> PairRegions
         [shape.parts[i].label for i in visible],
         photo_parts,
         photo_masks,
+        segment_labels,
+        segment_masks,
     )
 
 
 def label_pixels(inference: Inference) -> dict[str, np.ndarray]:
-    """Label -> the framed photo's pixels of it (FRAME px): P̂_s's on the object, else, for a label P̂_s
-    lacks, its parts' photo regions at the estimated pose."""
+    """Label -> the framed photo's pixels of it (FRAME px), which the colour match reads: the photo
+    segmentation's on the object, else P̂_s's, else, for a label both lack, its parts' photo regions at the
+    estimated pose."""
     shape, mask, regions = inference.shape, inference.prepared.mask, inference.regions
     segmentation = inference.translation.segmentation
     vocab = vocabulary(shape.category)
     pixels: dict[str, np.ndarray] = {}
     for label in dict.fromkeys(p.label for p in shape.parts):
         pixels[label] = resize_mask(segmentation == vocab.id_of(label), FRAME) & mask
+    # The photo's own segmentation, where it has the label: it follows the photo, P̂_s the shape's layout
+    # (on synthetic pairs the result's L2-Lab to the truth falls from 10.6 to 9.0, docs/ablations.md).
+    segmented: dict[str, np.ndarray] = {}
+    for label, region in zip(regions.segment_labels, regions.segment_masks):
+        segmented[label] = segmented.get(label, False) | (resize_mask(region, FRAME) & mask)
+    for label, where in segmented.items():
+        if where.sum() >= MIN_REGION_PX:
+            pixels[label] = where
     lacking = {label for label, where in pixels.items() if where.sum() < MIN_REGION_PX}
     for i, region in zip(regions.photo_parts, regions.photo_masks):
         label = shape.parts[i].label
@@ -503,7 +539,7 @@ def label_pixels(inference: Inference) -> dict[str, np.ndarray]:
 
 def assign_from(
     shape: Shape, regions: PairRegions, exemplar_probs, projection_probs, top_k: int, photo_probs=None,
-    material_category=None,
+    material_category=None, segment_probs=None,
 ) -> list[PartAssignment]:
     """The assignment rule on the per-region probabilities (any predictor's: the evaluation's floors too)."""
     vocab = vocabulary(shape.category)
@@ -518,8 +554,11 @@ def assign_from(
         i: [RegionPrediction(probs, int(m.sum()))]
         for i, m, probs in zip(regions.photo_parts, regions.photo_masks, [] if photo_probs is None else photo_probs)
     }
+    segment_regions: dict[str, list[RegionPrediction]] = {}
+    for label, m, probs in zip(regions.segment_labels, regions.segment_masks, [] if segment_probs is None else segment_probs):
+        segment_regions.setdefault(label, []).append(RegionPrediction(probs, int(m.sum())))
     parts = [(p.name, p.label) for p in shape.parts]
     return assign_parts(
         shape.category, parts, exemplar_regions, projection_regions, top_k=top_k, photo_regions=photo_regions,
-        material_category=material_category,
+        material_category=material_category, segment_regions=segment_regions,
     )

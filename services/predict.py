@@ -14,7 +14,7 @@ import numpy as np
 
 from services.material_rule import material_scores
 from services.models import MODELS_DIR, OnnxModel, load_model
-from tmt.vision.regions import REGION_LAB, describe_regions, part_context
+from tmt.vision.regions import REGION_LAB, backbone_input, describe_regions, part_context
 
 _BACKBONES: dict[Path, OnnxModel] = {}
 _HEAD_ARRAYS: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # head sha256 -> its sidecar's arrays
@@ -30,14 +30,21 @@ def backbone_for(model: OnnxModel) -> OnnxModel:
     return _BACKBONES[key]
 
 
+def backbone_maps(backbone: OnnxModel, rgb: np.ndarray) -> dict[str, np.ndarray]:
+    """The backbone's feature maps of one framed image, shallow to deep (name -> (1, C, h, w))."""
+    return backbone.run(image=backbone_input(rgb))
+
+
 def region_descriptors(
     backbone: OnnxModel,
     rgb: np.ndarray,
     region_masks: list[np.ndarray],
     context: np.ndarray | None = None,
     object_mask: np.ndarray | None = None,
+    maps: dict[str, np.ndarray] | None = None,
 ) -> np.ndarray:
-    run = lambda x: list(backbone.run(image=x).values())
+    """``maps``: the backbone's maps of ``rgb`` when already computed (``backbone_maps``)."""
+    run = (lambda x: list(maps.values())) if maps is not None else (lambda x: list(backbone.run(image=x).values()))
     return describe_regions(run, rgb, np.stack(region_masks), context, object_mask)
 
 
@@ -71,6 +78,7 @@ def predict_regions(
     colour_rule: bool = True,
     category: str | None = None,
     labels: list[str | None] | None = None,
+    maps: dict[str, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Material probabilities for each region of one image.
 
@@ -79,14 +87,14 @@ def predict_regions(
     ``object_mask`` (any square size; None: the regions alone) bounds the regions' colour statistics to
     the object's pixels; pass it at the image's size, where thin parts still have pixels of their own.
     ``labels``: each region's PartNet label path in ``category`` (None where unknown), for heads
-    trained with the part context.
+    trained with the part context. ``maps``: the backbone's maps of ``rgb``, when already computed.
     Returns (R, n_materials) float32.
     """
     n_materials = len(model.sidecar["materials"]["ids"])
     if not region_masks:
         return np.zeros((0, n_materials), np.float32)
     context = head_context(model, category, labels, len(region_masks))
-    descriptors = region_descriptors(backbone or backbone_for(model), rgb, region_masks, context, object_mask)
+    descriptors = region_descriptors(backbone or backbone_for(model), rgb, region_masks, context, object_mask, maps)
     out = model.run(region=descriptors)
     material_category, material_lab = head_arrays(model)
     rule = model.sidecar["colour_rule"]

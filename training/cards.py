@@ -19,6 +19,9 @@ RETRAIN = {
     "segmentation_chair": "make models-segmentation-chair",
     "segmentation_table": "make models-segmentation-table",
     "segmentation_bed": "make models-segmentation-bed",
+    "photo_segmentation_chair": "make models-photo-segmentation-chair",
+    "photo_segmentation_table": "make models-photo-segmentation-table",
+    "photo_segmentation_bed": "make models-photo-segmentation-bed",
 }
 
 WHAT = {
@@ -79,6 +82,13 @@ WHAT = {
         "The PhotoShape+ baseline's photo segmentation for one category (paper section 5, where DeepLabv3+ plays "
         "this part): a three-level U-Net on the object-framed photo cut out over white, per-pixel logits over the "
         "category's labels. Only `tmt eval` uses it, to compare against; the pipeline never does."
+    ),
+    "photo_segmentation": (
+        "The pipeline's part segmentation of the photo for one category (`services.photo_segmentation`): a "
+        "feature-pyramid decoder on the four maps (strides 4-32) of the material backbone, EfficientNet-Lite0 with "
+        "ImageNet weights, which the pipeline computes once per photo anyway; the framed object's coordinates join "
+        "at stride 8; one logit per label of the category at stride 4, upsampled in the graph to the 128 px the "
+        "regions live at. Its segments vote beside P̂_s and the photo region at the pose (`services.assign`)."
     ),
 }
 
@@ -177,6 +187,20 @@ SIMPLIFICATIONS = {
         "900 steps of batch 4 on a few hundred generated pairs per category.",
         "Measured (`docs/ablations.md`, chair, 300-step runs that differ in one thing, held-out pairs; P̂_s pixel accuracy / Ô_c Lab error): all terms 0.323 / 18.8; without the feature terms (the VGG stand-in) 0.322 / 18.7, so the random-feature losses buy nothing measurable and a trained feature network is what a VGG replacement would need; without the rendered ground truth (the paper's terms only) 0.241 / 23.5, so our world's supervision is worth 8 points and 4.7 Lab units; at 900 steps 0.406 / 14.7 (budget: +8 points).",
     ],
+    "photo_segmentation": [
+        (
+            "The backbone stays frozen and only the decoder (72 k weights for a chair) learns, on the maps of three "
+            "camera-degraded copies of each training render, computed once; the loss is taken on the stride-4 grid, "
+            "so parts under 4 px wide (a sofa's legs) are below what it resolves: the silhouette legs "
+            "(`services.silhouette_legs`) relabel them after it, as after P̂_s."
+        ),
+        (
+            "Held-out views of the same builds, pixel accuracy / mean IoU over the object's pixels (session 19): chair "
+            "0.951 / 0.678, table 0.921 / 0.689, bed 0.860 / 0.576; the PhotoShape+ U-Net trained from scratch at 96 px "
+            "(its own sidecars): 0.811 / 0.287, 0.655 / 0.210, 0.693 / 0.322. On real photos it is unmeasured per "
+            "pixel (the real set is labelled per part group); `tmt eval --real` measures what it changes."
+        ),
+    ],
     "segmentation": [
         (
             "A 0.2 M-parameter U-Net at 96 px trained from scratch for 500 steps of batch 16 (about 3 epochs of the "
@@ -204,7 +228,7 @@ def _flatten(metrics: dict, prefix: str = "") -> list[tuple[str, object]]:
 
 
 def card(name: str, sidecar: dict) -> str:
-    kind = next((k for k in ("translation", "segmentation") if name.startswith(k)), None)
+    kind = next((k for k in ("translation", "segmentation", "photo_segmentation") if name.startswith(k)), None)
     kind = kind or name
     training = sidecar.get("training", {})
     seconds = training.get("train_seconds") or training.get("train_s") or training.get("wall_seconds")
@@ -225,6 +249,8 @@ def card(name: str, sidecar: dict) -> str:
                 f", after {_fmt(training['features_s'] / 60.0)} minutes computing the training and test region "
                 "descriptors with the frozen backbone."
                 if training.get("features_s")
+                else f", after {_fmt(training['maps_s'] / 60.0)} minutes computing the backbone's maps of the training and test views."
+                if training.get("maps_s")
                 else "."
             )
         ),

@@ -6,7 +6,7 @@ import argparse
 import importlib
 import logging
 
-NETWORKS = ("material", "pose", "translation", "segmentation")
+NETWORKS = ("material", "pose", "translation", "segmentation", "photo_segmentation")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -49,6 +49,23 @@ def load_checkpoint(path: str | Path) -> dict:
     return torch.load(Path(path), map_location="cpu", weights_only=True)
 
 
+def resume_training(path: Path, model, optimiser, schedule) -> int:
+    """Load a run's ``last.pt`` into the model, optimiser and schedule when it exists; returns the step reached."""
+    if not path.exists():
+        return 0
+    ckpt = load_checkpoint(path)
+    model.load_state_dict(ckpt["model"])
+    optimiser.load_state_dict(ckpt["optimiser"])
+    schedule.load_state_dict(ckpt["schedule"])
+    return int(ckpt["step"])
+
+
+def save_training(path: Path, model, optimiser, schedule, step: int) -> Path:
+    """``resume_training``'s counterpart."""
+    state = {"model": model.state_dict(), "optimiser": optimiser.state_dict(), "schedule": schedule.state_dict()}
+    return save_checkpoint(path, {**state, "step": step})
+
+
 def write_json(path: str | Path, data: object) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

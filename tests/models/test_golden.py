@@ -16,6 +16,7 @@ from tmt.vision.pose_angles import decode
 
 TRANSLATIONS = ["translation_chair", "translation_table", "translation_bed"]
 SEGMENTATIONS = ["segmentation_chair", "segmentation_table", "segmentation_bed"]
+PHOTO_SEGMENTATIONS = ["photo_segmentation_chair", "photo_segmentation_table", "photo_segmentation_bed"]
 
 
 def _golden(name: str):
@@ -84,8 +85,20 @@ def test_segmentation_golden(name):
     assert logits.shape[1] == sidecar["labels"]["count"]
 
 
+@pytest.mark.parametrize("name", PHOTO_SEGMENTATIONS)
+def test_photo_segmentation_golden(name):
+    """The pipeline's segmenter on one held-out view's backbone maps (float16 as computed, run as float32)."""
+    model, sidecar, x, expected = _golden(name)
+    logits = model.run(**{n: x[n].astype(np.float32) for n in model.input_names})["label_logits"]
+    tol, stride = sidecar["golden"], sidecar["golden"]["logits_stride"]
+    np.testing.assert_allclose(logits[:, :, ::stride, ::stride], expected["logits_sampled"], atol=tol["atol"], rtol=1e-3)
+    assert (logits.argmax(axis=1) + 1 == expected["labels"]).mean() > 0.995  # ties may flip a stray pixel
+    assert logits.shape[1] == sidecar["labels"]["count"] and logits.shape[-1] == 128
+    assert sidecar["backbone"] == "material_backbone"
+
+
 @pytest.mark.parametrize(
-    "name", ["pose", "material", "material_backbone", *TRANSLATIONS, *SEGMENTATIONS]
+    "name", ["pose", "material", "material_backbone", *TRANSLATIONS, *SEGMENTATIONS, *PHOTO_SEGMENTATIONS]
 )
 def test_sidecar_says_what_inference_needs(name):
     sidecar = json.loads((MODELS_DIR / f"{name}.json").read_text())

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from services.assign import EXEMPLAR_PAIR, RegionPrediction, assign_parts
+from services.assign import EXEMPLAR_PAIR, PHOTO_SEGMENTATION, PROJECTION_PAIR, RegionPrediction, assign_parts
 
 LEG = "chair/chair_base/regular_leg_base/leg"
 SEAT = "chair/chair_seat/seat_surface/seat_single_surface"
@@ -29,3 +29,34 @@ def test_a_part_takes_its_most_probable_category_then_that_categorys_best_materi
     # Without the categories the single most probable material wins: the cast iron.
     legs_alone = assign_parts("chair", parts, regions, {}, top_k=3)[0]
     assert legs_alone.material_id == 4 and [m for m, _ in legs_alone.alternatives] == [2, 0, 1]
+
+
+def _onto(material: int, share: float) -> np.ndarray:
+    """``share`` on one material, the rest spread evenly over the others."""
+    probs = np.full(6, (1.0 - share) / 5)
+    probs[material] = share
+    return probs
+
+
+def test_the_photos_own_segmentation_votes_beside_the_translated_segmentation():
+    """P̂_s reads the seat as wood; where the seat really lies at the pose reads a little more fabric than
+    wood, and the photo's segmentation finds the seat fabric: the two photo readings carry it."""
+    parts = [("seat", SEAT)]
+    translated = {SEAT: [RegionPrediction(_onto(0, 0.9), 400)]}
+    at_pose = {0: [RegionPrediction(_onto(5, 0.6), 380)]}
+    segmented = {SEAT: [RegionPrediction(_onto(5, 0.9), 390)]}
+    without = assign_parts("chair", parts, translated, {}, photo_regions=at_pose, material_category=CATEGORY)[0]
+    assert CATEGORY[without.material_id] == WOOD
+    seat = assign_parts(
+        "chair", parts, translated, {}, photo_regions=at_pose, material_category=CATEGORY, segment_regions=segmented
+    )[0]
+    assert seat.material_id == 5 and seat.source == EXEMPLAR_PAIR
+
+
+def test_a_label_only_the_photos_segmentation_finds_reads_the_photo_not_the_translated_colour():
+    parts = [("seat", SEAT), ("leg_0", LEG)]
+    projection = {0: [RegionPrediction(_onto(0, 0.9), 300)], 1: [RegionPrediction(_onto(4, 0.9), 30)]}
+    segmented = {SEAT: [RegionPrediction(_onto(5, 0.9), 390)]}
+    seat, leg = assign_parts("chair", parts, {}, projection, material_category=CATEGORY, segment_regions=segmented)
+    assert seat.material_id == 5 and seat.source == PHOTO_SEGMENTATION
+    assert leg.material_id == 4 and leg.source == PROJECTION_PAIR

@@ -87,7 +87,7 @@ def test_sample_transfer_is_valid_and_complete(pipeline, tmp_path, library):
     assert {"azimuth_deg", "elevation_deg", "distance", "fov_deg"} <= r["camera"].keys()
     for part in r["parts"]:
         assert REPORT_PART_KEYS <= part.keys()
-        assert part["source"] in ("exemplar_pair", "photo_projection", "projection_pair")
+        assert part["source"] in ("exemplar_pair", "photo_projection", "photo_segmentation", "projection_pair")
         assert part["label_source"] == "extras" and part["label_confidence"] == 1.0  # the generator labels its parts
         assert library.specs[part["material_id"]].name == part["material_name"]
         assert 0.0 <= part["confidence"] <= 1.0
@@ -100,7 +100,7 @@ def test_sample_transfer_is_valid_and_complete(pipeline, tmp_path, library):
     models_dir = pipeline.pose.path.parent
     assert set(r["models"]) == {
         "pose", "material_backbone", "material", "part_labeller", "object_mask", "translation_chair", "translation_table",
-        "translation_bed",
+        "translation_bed", "photo_segmentation_chair", "photo_segmentation_table", "photo_segmentation_bed",
     }
     for name, digest in r["models"].items():
         assert hashlib.sha256((models_dir / f"{name}.onnx").read_bytes()).hexdigest() == digest

@@ -6,6 +6,9 @@
 * **PhotoShape+**: a segmentation network trained here (``models/segmentation_<category>.onnx``, a
   small U-Net standing in for DeepLabv3+) segments the photo; a part whose label the network finds
   takes the material predicted on that segment, every other part its PhotoShape alignment result.
+  A second row gives it the pipeline's own segmenter instead (``models/photo_segmentation_<category>``,
+  a decoder on the pretrained backbone, closer to DeepLabv3+'s pretrained encoder), so the comparison
+  also says what P̂_s adds to a segmentation as good as ours.
 
 Both reuse our pipeline's photo separation, pose and projection (``TransferPipeline.infer``), so
 they differ from our method only in how the photo's regions are matched to the parts.
@@ -15,15 +18,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from services.assign import RegionPrediction, assign_parts
 from services.models import OnnxModel
 from services.photo_alignment import align_parts
-from services.pipeline import EXEMPLAR_PREDICTOR, MIN_REGION_PX, Inference, TransferPipeline
-from services.predict import predict_regions
-from services.preprocess import normalise
+from services.photo_segmentation import segment_maps, segment_photo
+from services.pipeline import (
+    EXEMPLAR_PREDICTOR,
+    MATERIAL_BACKBONE,
+    MIN_REGION_PX,
+    Inference,
+    TransferPipeline,
+)
+from services.predict import backbone_maps, predict_regions
 from tmt.labels import vocabulary
 from tmt.vision.crop import resize_mask, resize_rgb
 
@@ -68,23 +76,9 @@ def photoshape(inference: Inference, alignment: Alignment) -> list[int]:
     return _assign(inference, alignment, {})
 
 
-def segment_photo(model: OnnxModel, inference: Inference) -> np.ndarray:
-    """The segmentation network's label map of the framed photo, at the translation size."""
-    _rgb, mask, size = _photo_at(inference)
-    s = int(model.sidecar["input_size"])
-    x = normalise(cv2.resize(inference.prepared.rgb, (s, s), interpolation=cv2.INTER_AREA), model.sidecar)
-    logits = model.run(image=x[None])["label_logits"][0]  # (L+1, s, s)
-    labels = (logits[1:].argmax(axis=0) + 1).astype(np.uint8)
-    labels = cv2.resize(labels, (size, size), interpolation=cv2.INTER_NEAREST)
-    return np.where(mask, labels, 0).astype(np.uint8)
-
-
-def photoshape_plus(
-    pipeline: TransferPipeline, inference: Inference, seg_model: OnnxModel, alignment: Alignment
-) -> tuple[list[int], np.ndarray]:
-    """Material id per part, and the predicted segmentation of the photo."""
+def photoshape_plus(pipeline: TransferPipeline, inference: Inference, labels: np.ndarray, alignment: Alignment) -> list[int]:
+    """Material id per part from the photo's segmentation ``labels`` (at the translation size)."""
     rgb, mask, _ = _photo_at(inference)
-    labels = segment_photo(seg_model, inference)
     vocab = vocabulary(inference.shape.category)
     found = [int(v) for v in np.unique(labels) if v and (labels == v).sum() >= MIN_REGION_PX]
     probs = predict_regions(
@@ -94,4 +88,16 @@ def photoshape_plus(
     regions = {
         vocab.path_of(v): [RegionPrediction(p, int((labels == v).sum()))] for v, p in zip(found, probs)
     }
-    return _assign(inference, alignment, regions), labels
+    return _assign(inference, alignment, regions)
+
+
+def unet_segmentation(model: OnnxModel, inference: Inference) -> np.ndarray:
+    """The PhotoShape+ U-Net's label map of the photo (the DeepLabv3+ stand-in trained from scratch)."""
+    _, mask, size = _photo_at(inference)
+    return segment_photo(model, inference.prepared.rgb, mask, size)
+
+
+def pretrained_segmentation(pipeline: TransferPipeline, model: OnnxModel, inference: Inference) -> np.ndarray:
+    """The pipeline's own segmenter's label map (a decoder on the pretrained backbone's maps)."""
+    _, mask, _ = _photo_at(inference)
+    return segment_maps(model, backbone_maps(pipeline.model(MATERIAL_BACKBONE), inference.prepared.rgb), mask)

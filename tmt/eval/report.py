@@ -36,6 +36,7 @@ NAMES = {
     "ours_library_colours": "ours, library colours (no colour match)",
     "photoshape": "PhotoShape-style",
     "photoshape_plus": "PhotoShape+",
+    "photoshape_plus_pretrained": "PhotoShape+, our pretrained segmenter",
     "setting1": "Setting 1 (L_cat + L_mat)",
     "setting2": "Setting 2 (+ L_dis)",
     "setting3": "Setting 3 (metric, then 2)",

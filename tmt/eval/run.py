@@ -20,9 +20,17 @@ from PIL import Image
 from services.colour_check import over_white
 from services.models import ModelError, load_model
 from services.oversegment import material_regions
+from services.photo_segmentation import segmentation_model_name
 from services.pipeline import TransferOptions, TransferPipeline, assign_from
 from services.predict import predict_regions
-from tmt.eval.baselines import MIN_REGION_PX, align, photoshape, photoshape_plus
+from tmt.eval.baselines import (
+    MIN_REGION_PX,
+    align,
+    photoshape,
+    photoshape_plus,
+    pretrained_segmentation,
+    unet_segmentation,
+)
 from tmt.eval.benchmark import camera_from
 from tmt.eval.floors import FLOORS, Floors
 from tmt.eval.metrics import lab_distance, part_scores, rig_from_json
@@ -32,7 +40,7 @@ from tmt.vision.crop import crop_resize, resize_mask, resize_rgb
 
 # "ours" is the product's result, its materials tinted to the photo's colour (services.colour_match);
 # "ours_library_colours" is the same materials as the library has them.
-METHODS = ("ours", "ours_library_colours", "photoshape", "photoshape_plus", *FLOORS)
+METHODS = ("ours", "ours_library_colours", "photoshape", "photoshape_plus", "photoshape_plus_pretrained", *FLOORS)
 # Table 1 (synthetic pairs) and Table 2 (translated pairs): name -> model file stem (committed or variant).
 TABLE1 = {"setting1": "material_setting1", "setting2": "material_setting2", "setting3": "material"}
 TABLE2 = {
@@ -152,9 +160,12 @@ class Evaluator:
         seg_model = self.model(f"segmentation_{category}")
         segmentation = None
         if seg_model is not None:
-            assigned["photoshape_plus"], segmentation = photoshape_plus(
-                self.pipeline, inference, seg_model, alignment
-            )
+            segmentation = unet_segmentation(seg_model, inference)
+            assigned["photoshape_plus"] = photoshape_plus(self.pipeline, inference, segmentation, alignment)
+        ours_segmenter = self.model(segmentation_model_name(category))
+        if ours_segmenter is not None:
+            pretrained = pretrained_segmentation(self.pipeline, ours_segmenter, inference)
+            assigned["photoshape_plus_pretrained"] = photoshape_plus(self.pipeline, inference, pretrained, alignment)
         camera, rig = camera_from(record), rig_from_json(record["light_rig"])
         result.renders["truth"], result.mask = self._render(shape, truth_all, camera, rig)
         for method, ids in assigned.items():

@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from services.oversegment import material_regions, superpixels
-from services.photo import Photo, prepare_photo
+from services.photo import Photo, PreparedPhoto, prepare_photo
 from services.segment import separate_background
 from tmt.materials import CATEGORIES
 from tmt.vision.crop import crop_resize
@@ -49,7 +49,7 @@ class FeatureConfig:
     seed: int = 0
 
 
-def _read_view(shape_dir: Path, stem: str):
+def read_view(shape_dir: Path, stem: str):
     image = cv2.imread(str(shape_dir / f"{stem}_color.png"), cv2.IMREAD_UNCHANGED)
     label = cv2.imread(str(shape_dir / f"{stem}_label.png"), cv2.IMREAD_UNCHANGED)
     mask = cv2.imread(str(shape_dir / f"{stem}_mask.png"), cv2.IMREAD_UNCHANGED)
@@ -74,16 +74,22 @@ def label_paths(assignment: dict) -> dict[int, str]:
     return {int(part["label_id"]): part["label"] for part in assignment.values()}
 
 
-def view_regions(rgb, alpha, label, true_mask, label_material, rng, config: FeatureConfig):
-    """One degraded copy of a view -> (framed 256 px RGB, its object mask, (R, 128, 128) masks, material ids,
-    kinds, label ids)."""
-    rgb, _ = photo_degrade(rgb, rng, config.degrade)
+def photo_like_view(rgb, alpha, true_mask, rng, degrade: float, separate_share: float) -> PreparedPhoto:
+    """A view as the service would get it as a photo: degraded like a camera's, cut out with its alpha, its true
+    mask or, for ``separate_share`` of the views over a background, the service's colour separation; framed."""
+    rgb, _ = photo_degrade(rgb, rng, degrade)
     mask = true_mask if alpha is None else alpha > 127
-    if alpha is None and rng.random() < config.separate_share:
+    if alpha is None and rng.random() < separate_share:
         estimated = separate_background(rgb)
         if 0.01 <= estimated.mean() <= 0.97:
             mask = estimated
-    prepared = prepare_photo(Photo(rgb, alpha, "render"), mask, FRAME)
+    return prepare_photo(Photo(rgb, alpha, "render"), mask, FRAME)
+
+
+def view_regions(rgb, alpha, label, true_mask, label_material, rng, config: FeatureConfig):
+    """One degraded copy of a view -> (framed 256 px RGB, its object mask, (R, 128, 128) masks, material ids,
+    kinds, label ids)."""
+    prepared = photo_like_view(rgb, alpha, true_mask, rng, config.degrade, config.separate_share)
     labels = crop_resize(label, prepared.box, REGION_SIZE, nearest=True)
     small_mask = cv2.resize(prepared.mask.astype(np.uint8), (REGION_SIZE,) * 2, interpolation=cv2.INTER_NEAREST) > 0
     labels = np.where(small_mask, labels, 0)
@@ -109,7 +115,7 @@ def view_regions(rgb, alpha, label, true_mask, label_material, rng, config: Feat
 _SESSION = None
 
 
-def _session(backbone_path: str):
+def backbone_session(backbone_path: str):
     global _SESSION
     if _SESSION is None:
         import onnxruntime as ort
@@ -126,7 +132,7 @@ def shape_features(job: tuple[str, str, int, dict]) -> dict:
     shape_dir, backbone_path, shape_index, config_dict = job
     config = FeatureConfig(**config_dict)
     shape_dir = Path(shape_dir)
-    session = _session(backbone_path)
+    session = backbone_session(backbone_path)
     kept: list[np.ndarray] = []
 
     def run(x):
@@ -140,7 +146,7 @@ def shape_features(job: tuple[str, str, int, dict]) -> dict:
     rng = np.random.default_rng([config.seed, shape_index])
     rows, materials, kinds, images, weights = [], [], [], [], []
     for color_path in sorted(shape_dir.glob("*_color.png")):
-        view = _read_view(shape_dir, color_path.name[: -len("_color.png")])
+        view = read_view(shape_dir, color_path.name[: -len("_color.png")])
         if view is None or not view[3].any():
             continue
         for _ in range(config.copies):

@@ -16,7 +16,15 @@ import torch
 import torch.nn.functional as F
 
 from tmt.labels import vocabulary
-from training.common import from_preset, load_checkpoint, save_checkpoint, start_run, write_json
+from training.common import (
+    from_preset,
+    load_checkpoint,
+    resume_training,
+    save_checkpoint,
+    save_training,
+    start_run,
+    write_json,
+)
 from training.segmentation.dataset import SegmentationSet, segmentation_metrics
 from training.segmentation.model import SegNet, SegNetConfig
 
@@ -85,13 +93,8 @@ def train(
     model = SegNet(model_config)
     optimiser = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, config.lr, total_steps=config.steps)
-    step, last = 0, out_dir / "checkpoints" / "last.pt"
-    if last.exists():
-        ckpt = load_checkpoint(last)
-        model.load_state_dict(ckpt["model"])
-        optimiser.load_state_dict(ckpt["optimiser"])
-        schedule.load_state_dict(ckpt["schedule"])
-        step = int(ckpt["step"])
+    last = out_dir / "checkpoints" / "last.pt"
+    step = resume_training(last, model, optimiser, schedule)
     while step < config.steps:
         rng = np.random.default_rng([config.seed, step])  # a step's batch depends only on seed and step
         x, y = train_set.batch(rng.integers(0, len(train_set), config.batch_size), rng)
@@ -105,15 +108,7 @@ def train(
         if step % config.log_every == 0 or step == config.steps:
             emit({"step": step, "loss": float(loss), "elapsed_s": round(time.perf_counter() - started, 1)})
         if step % config.checkpoint_every == 0 or step in (config.steps, stop_at):
-            save_checkpoint(
-                last,
-                {
-                    "model": model.state_dict(),
-                    "optimiser": optimiser.state_dict(),
-                    "schedule": schedule.state_dict(),
-                    "step": step,
-                },
-            )
+            save_training(last, model, optimiser, schedule, step)
         if step == stop_at:
             return None
     metrics = evaluate(model, test_set, n_classes)
