@@ -73,3 +73,18 @@ def nearest_shape_label(path: str, shape_labels: list[str]) -> str | None:
         return None
     closest = [label for label, d in depth.items() if d == best]
     return closest[0] if len(closest) == 1 else None
+
+
+def to_shape_labels(segmentation: np.ndarray, category: str, shape_labels: list[str]) -> np.ndarray:
+    """The segmenter's label map with each label replaced by the shape label it stands for (0 where none)."""
+    from tmt.labels import vocabulary
+
+    vocab = vocabulary(category)
+    labels = sorted(set(shape_labels))
+    out = np.zeros_like(segmentation)
+    for value in np.unique(segmentation):
+        if value:
+            label = nearest_shape_label(vocab.path_of(int(value)), labels)
+            if label is not None:
+                out[segmentation == value] = vocab.id_of(label)
+    return out

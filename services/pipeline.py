@@ -26,9 +26,9 @@ from services.photo import PreparedPhoto, load_photo, prepare_photo, separate_ob
 from services.photo_alignment import align_parts
 from services.photo_segmentation import (
     label_segments,
-    nearest_shape_label,
     segment_maps,
     segmentation_model_name,
+    to_shape_labels,
 )
 from services.pose import PoseEstimate, estimate_pose
 from services.predict import backbone_maps, head_arrays, predict_regions
@@ -369,8 +369,10 @@ class TransferPipeline:
         backbone = self.model(self._backbone_name(EXEMPLAR_PREDICTOR))
         maps = backbone_maps(backbone, prepared.rgb)  # once: the segmenter and every photo region read them
         size = translation.segmentation.shape[0]
+        labels = [p.label for p in shape.parts]
         segmentation = segment_maps(self.model(segmentation_model_name(shape.category)), maps, resize_mask(prepared.mask, size))
-        segmentation = with_silhouette_legs(segmentation, prepared.mask, shape.category, [p.label for p in shape.parts])
+        segmentation = to_shape_labels(segmentation, shape.category, labels)
+        segmentation = with_silhouette_legs(segmentation, prepared.mask, shape.category, labels, legs_only=True)
         regions = pair_regions(shape, prepared, projection, translation, segmentation)
         photo_labels = [shape.parts[i].label for i in regions.photo_parts]
         on_photo = predict_regions(  # one backbone run for the three kinds of photo region
@@ -465,7 +467,7 @@ class PairRegions:
 
 
 def pair_regions(shape: Shape, prepared, projection, translation, segmentation: np.ndarray | None = None) -> PairRegions:
-    """``segmentation``: the photo's own label map at the translation's size (``services.photo_segmentation``)."""
+    """``segmentation``: the photo's own label map at the translation's size, in the shape's labels."""
     size = translation.segmentation.shape[0]
     photo_rgb = resize_rgb(prepared.rgb, size)
     photo_mask = resize_mask(prepared.mask, size)
@@ -488,13 +490,10 @@ def pair_regions(shape: Shape, prepared, projection, translation, segmentation: 
                 photo_masks.append(mask)
     # The photo's own segmentation, for the labels the shape has.
     segment_labels, segment_masks = [], []
-    if segmentation is not None:
-        shape_labels = sorted({p.label for p in shape.parts})
+    if segmentation is not None:  # already in the shape's labels (services.photo_segmentation.to_shape_labels)
         for label_id, mask in label_segments(segmentation, MIN_REGION_PX):
-            label = nearest_shape_label(vocab.path_of(label_id), shape_labels)
-            if label is not None:
-                segment_labels.append(label)
-                segment_masks.append(mask)
+            segment_labels.append(vocab.path_of(label_id))
+            segment_masks.append(mask)
     return PairRegions(
         segments,
         photo_mask,

@@ -53,9 +53,13 @@ def leg_label(category: str, labels: list[str]) -> str | None:
     return next((lab for lab in labels if _is_base(category, lab) and lab.rsplit("/", 1)[-1] == "leg"), None)
 
 
-def with_silhouette_legs(segmentation: np.ndarray, mask: np.ndarray, category: str, labels: list[str]) -> np.ndarray:
+def with_silhouette_legs(
+    segmentation: np.ndarray, mask: np.ndarray, category: str, labels: list[str], *, legs_only: bool = False
+) -> np.ndarray:
     """P̂_s ((S, S) label ids) with the silhouette's legs given the shape's leg label where P̂_s had put
-    a label of another group there. ``mask``: the framed photo's object mask (any square size)."""
+    a label of another group there. ``mask``: the framed photo's object mask (any square size).
+    ``legs_only``: where legs are found, the leg label is taken off every other pixel (left unlabelled): for
+    the photo's segmentation, whose stride-4 grid paints a sofa's bottom band as its legs."""
     label = leg_label(category, labels)
     if label is None:
         return segmentation
@@ -70,4 +74,6 @@ def with_silhouette_legs(segmentation: np.ndarray, mask: np.ndarray, category: s
     on_base = np.isin(segmentation, base_ids)
     out = segmentation.copy()
     out[cover & ~on_base] = vocab.id_of(label)
+    if legs_only:
+        out[~cover & (out == vocab.id_of(label))] = 0
     return out

@@ -47,3 +47,22 @@ def test_the_legs_take_the_shapes_leg_label_in_the_translated_segmentation():
     assert leg_label("chair", [SEAT, "chair/chair_base/foot_base/foot"]) is None
     assert (with_silhouette_legs(segmentation, mask, "chair", [SEAT]) == segmentation).all()
 
+
+
+def test_for_the_photos_segmentation_the_leg_label_stays_on_the_legs_alone():
+    """The segmenter's stride-4 grid paints a sofa's bottom band as its legs; where the silhouette shows the
+    legs, that band is left without a label, so the legs read the legs' own pixels."""
+    mask, legs, _ = _sofa()
+    vocab = vocabulary("chair")
+    seat, leg = vocab.id_of(SEAT), vocab.id_of(LEG)
+    segmentation = np.where(mask[::2, ::2], seat, 0).astype(np.uint8)
+    band = np.zeros_like(segmentation, bool)
+    band[40:48] = True  # a strip across the body, labelled as the legs
+    segmentation[band & mask[::2, ::2]] = leg
+    out = with_silhouette_legs(segmentation, mask, "chair", [SEAT, LEG], legs_only=True)
+    leg_cells = legs[::2, ::2]
+    assert (out[leg_cells] == leg).mean() > 0.85
+    assert not (out[~leg_cells] == leg).any()  # nowhere else
+    assert (out[~leg_cells & ~band] == segmentation[~leg_cells & ~band]).all()
+    kept = with_silhouette_legs(segmentation, mask, "chair", [SEAT, LEG])
+    assert (kept[band & ~leg_cells & mask[::2, ::2]] == leg).all()  # without legs_only the band keeps its label
