@@ -3,7 +3,7 @@
 The material rule picks library materials, and a library material keeps its own colour: the orange
 slipper chair came back a dull red knit, since no library material is within 33 Lab units of its
 orange. Here each part takes a tint (``tmt.materials.tint``) that brings its render from the photo's
-view to the colour of the photo where P̂_s puts its label.
+view to the colour of the photo where the photo segmentation (else P̂_s) puts its label.
 
 The gain is read off the render itself: the part's rendered colour over its material's mean albedo
 is the shading the studio light and the part's shape give it, and the gain is the photo's colour

@@ -49,8 +49,9 @@ def label_segments(labels: np.ndarray, min_px: int) -> list[tuple[int, np.ndarra
 
 def nearest_shape_label(path: str, shape_labels: list[str]) -> str | None:
     """The shape's label a segment of ``path`` stands for: ``path`` itself, else the one shape label that shares
-    the longest stretch of it beyond the part group (a photo's ``chair_back/back_surface`` on a shape whose back is
-    ``chair_back/back_frame``, say); None when no shape label shares the group or several share it equally.
+    the longest stretch of it beyond the part group (a photo's ``chair_seat/seat_surface/seat_single_surface`` on a
+    shape's ``chair_seat/seat_surface``, say); None when no shape label shares more than the group or several share
+    it equally.
 
     The segmenter knows the category's whole vocabulary and the shape uses a few of its labels, so a segment
     kept only on an exact match would drop most of a real chair's back on a shape built another way.
@@ -69,7 +70,9 @@ def nearest_shape_label(path: str, shape_labels: list[str]) -> str | None:
 
     depth = {label: shared(label) for label in shape_labels}
     best = max(depth.values(), default=0)
-    if best < 2:  # not even the part group (chair/chair_back) in common
+    # The part group alone (chair/chair_back) is not enough: a photo's padded back on a shape whose only back
+    # label is a frame bar (or a photo's legs on casters) would make the frame read the cushion.
+    if best < 3:
         return None
     closest = [label for label, d in depth.items() if d == best]
     return closest[0] if len(closest) == 1 else None

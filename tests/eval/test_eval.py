@@ -126,7 +126,8 @@ def test_tmt_eval_end_to_end_writes_the_results_page(tmp_path):
     assert figures["table2"]["exemplar_pair"]["finetuned_lc"]["mat_acc"] is None
     everything = figures["table3"]["all"]
     assert set(everything) == {
-        "ours", "ours_library_colours", "photoshape", "photoshape_plus", "colour_nn", "most_common"
+        "ours", "ours_library_colours", "photoshape", "photoshape_plus", "photoshape_plus_pretrained", "colour_nn",
+        "most_common",
     }
     for row in everything.values():
         assert row["parts"] > 0 and 0 <= row["cat_acc"] <= 100 and row["image_l2_lab"] > 0

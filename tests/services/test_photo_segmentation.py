@@ -88,8 +88,10 @@ def test_a_segment_stands_for_the_shape_label_it_shares_most_with():
         "chair/chair_base/regular_leg_base/runner",
     ]
     assert nearest_shape_label("chair/chair_seat/seat_surface", shape) == "chair/chair_seat/seat_surface"
-    # A real chair's padded back on a shape whose back is a frame: still the back.
-    assert nearest_shape_label("chair/chair_back/back_surface/back_single_surface", shape) == shape[0]
+    # A finer label of the same kind: the shape's.
+    assert nearest_shape_label("chair/chair_seat/seat_surface/seat_single_surface", shape) == shape[1]
+    # A padded back on a shape whose only back label is a frame bar: the group alone says too little.
+    assert nearest_shape_label("chair/chair_back/back_surface/back_single_surface", shape) is None
     # Legs or runners? Two labels share as much: the segment says nothing for certain.
     assert nearest_shape_label("chair/chair_base/regular_leg_base/bar_stretcher", shape) is None
     # Arms the shape has not: no label of its group.

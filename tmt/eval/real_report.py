@@ -94,8 +94,8 @@ def section(real: dict) -> list[str]:
             "category of the materials chosen for its parts (weighted by their pixels in the semantic projection) "
             "is the label's. Colour error: CIEDE2000 between the mean CIE Lab of the photo and of the result "
             "rendered from the estimated camera, over the group's pixels in the projection inside the photo's "
-            "object mask; the result's materials are tinted to the photo's colour where P̂_s puts their labels "
-            "(`services.colour_match`), and the library colours' column is the same materials untinted."
+            "object mask; the result's materials are tinted to the photo's colour where the photo segmentation "
+            "(else P̂_s) puts their labels (`services.colour_match`), and the library colours' column is the same materials untinted."
         ),
         "",
         *(
