@@ -103,7 +103,7 @@ def assign_parts(
         votes = []  # (weight, probabilities) from each source that has the label
         if exemplar_regions.get(label):
             votes.append(((1.0 - SEGMENT_SHARE) * (1.0 - PHOTO_SHARE), _weighted(exemplar_regions[label])))
-        if SEGMENT_SHARE > 0 and segment_regions.get(label):
+        if segment_regions.get(label):
             votes.append((SEGMENT_SHARE, _weighted(segment_regions[label])))
         # A part with no region of its own at the pose still shares its label's (one material per label).
         if photo_by_label.get(label) and (votes or photo_regions.get(index)):
@@ -111,7 +111,12 @@ def assign_parts(
         if votes:
             total = sum(w for w, _ in votes)
             probs = sum(w * p for w, p in votes) / total
-            source = EXEMPLAR_PAIR if exemplar_regions.get(label) else PHOTO_PROJECTION if photo_by_label.get(label) else PHOTO_SEGMENTATION
+            if exemplar_regions.get(label):
+                source = EXEMPLAR_PAIR
+            elif photo_by_label.get(label):
+                source = PHOTO_PROJECTION
+            else:
+                source = PHOTO_SEGMENTATION
             chosen.append((probs, source))
         elif projection_regions.get(index):
             chosen.append((_weighted(projection_regions[index]), PROJECTION_PAIR))

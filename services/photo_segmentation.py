@@ -15,6 +15,7 @@ import numpy as np
 
 from services.models import OnnxModel
 from services.preprocess import normalise
+from tmt.labels import vocabulary
 
 
 def segmentation_model_name(category: str) -> str:
@@ -80,8 +81,6 @@ def nearest_shape_label(path: str, shape_labels: list[str]) -> str | None:
 
 def to_shape_labels(segmentation: np.ndarray, category: str, shape_labels: list[str]) -> np.ndarray:
     """The segmenter's label map with each label replaced by the shape label it stands for (0 where none)."""
-    from tmt.labels import vocabulary
-
     vocab = vocabulary(category)
     labels = sorted(set(shape_labels))
     out = np.zeros_like(segmentation)

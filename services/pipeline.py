@@ -490,10 +490,16 @@ def pair_regions(shape: Shape, prepared, projection, translation, segmentation: 
                 photo_masks.append(mask)
     # The photo's own segmentation, for the labels the shape has.
     segment_labels, segment_masks = [], []
+    # The segmentation matches the photo to the shape by what the labels mean, so it is only as good as they are:
+    # a label guessed from the geometry (a file without part names) gets no segment. P̂_s and the region at the
+    # pose follow where the part lies, whatever it is called (SheenChair's wooden frame, guessed a back bar,
+    # would read the photo's upholstered back).
+    guessed = {p.label for p in shape.parts if p.label_source == "geometry"}
     if segmentation is not None:  # already in the shape's labels (services.photo_segmentation.to_shape_labels)
         for label_id, mask in label_segments(segmentation, MIN_REGION_PX):
-            segment_labels.append(vocab.path_of(label_id))
-            segment_masks.append(mask)
+            if vocab.path_of(label_id) not in guessed:
+                segment_labels.append(vocab.path_of(label_id))
+                segment_masks.append(mask)
     return PairRegions(
         segments,
         photo_mask,
@@ -522,11 +528,9 @@ def label_pixels(inference: Inference) -> dict[str, np.ndarray]:
         pixels[label] = resize_mask(segmentation == vocab.id_of(label), FRAME) & mask
     # The photo's own segmentation, where it has the label: it follows the photo, P̂_s the shape's layout
     # (on synthetic pairs the result's L2-Lab to the truth falls from 10.6 to 9.0, docs/ablations.md).
-    guessed = {p.label for p in shape.parts if p.label_source == "geometry"}  # as in assign_from
     segmented: dict[str, np.ndarray] = {}
     for label, region in zip(regions.segment_labels, regions.segment_masks):
-        if label not in guessed:
-            segmented[label] = segmented.get(label, False) | (resize_mask(region, FRAME) & mask)
+        segmented[label] = segmented.get(label, False) | (resize_mask(region, FRAME) & mask)
     for label, where in segmented.items():
         if where.sum() >= MIN_REGION_PX:
             pixels[label] = where
@@ -555,15 +559,9 @@ def assign_from(
         i: [RegionPrediction(probs, int(m.sum()))]
         for i, m, probs in zip(regions.photo_parts, regions.photo_masks, [] if photo_probs is None else photo_probs)
     }
-    # The segmentation matches the photo to the shape by what the labels mean, so it is only as good as they are:
-    # a label guessed from the geometry (a file without part names) gets no vote from it. P̂_s and the region at
-    # the pose follow where the part lies, whatever it is called (SheenChair's wooden frame, guessed a back bar,
-    # would read the photo's upholstered back).
-    guessed = {p.label for p in shape.parts if p.label_source == "geometry"}
     segment_regions: dict[str, list[RegionPrediction]] = {}
     for label, m, probs in zip(regions.segment_labels, regions.segment_masks, [] if segment_probs is None else segment_probs):
-        if label not in guessed:
-            segment_regions.setdefault(label, []).append(RegionPrediction(probs, int(m.sum())))
+        segment_regions.setdefault(label, []).append(RegionPrediction(probs, int(m.sum())))
     parts = [(p.name, p.label) for p in shape.parts]
     return assign_parts(
         shape.category, parts, exemplar_regions, projection_regions, top_k=top_k, photo_regions=photo_regions,
