@@ -97,6 +97,11 @@ models-material: setup-train $(WORLD)  ## the material network: pretrained backb
 	$(TMT) train material --data data/chair data/table data/bed --out runs/material --steps 6000 --copies 2 --workers 2 --context-noise 0.25 --members 3
 	$(TMT) export material --run runs/material --setting 3 --out models/material.onnx
 
+models-material-pairs: setup-train  ## the exemplar and projection predictors fine-tuned on translated training pairs with L_c (paper 4.3, Table 2; needs the pipeline's other models and runs/material; ~20 min)
+	$(TMT) train material-pairs --run runs/material --out runs/material-pairs --pairs-per-group 60
+	$(TMT) export material --run runs/material --checkpoint runs/material-pairs/exemplar/model.pt --out models/material_exemplar.onnx
+	$(TMT) export material --run runs/material --checkpoint runs/material-pairs/projection/model.pt --out models/material_projection.onnx
+
 models-translation-%: setup-train data/pairs-%/split.json  ## retrain and export one category's translation network
 	$(TMT) train translation --category $* --data data/pairs-$* --out runs/translation-$* --preset cpu --threads 1
 	$(TMT) export translation --checkpoint runs/translation-$*/model.pt --out models/translation_$*.onnx
@@ -114,4 +119,5 @@ ablations: setup-train data/pairs-chair/split.json  ## measure what the simplifi
 	$(PY) -m training.ablations translation --data data/pairs-chair --steps 300
 
 models: models-pose models-labeller models-object-mask models-material models-translation-chair models-translation-table models-translation-bed models-segmentation-chair models-segmentation-table models-segmentation-bed models-photo-segmentation-chair models-photo-segmentation-table models-photo-segmentation-bed  ## retrain every model
+	$(MAKE) models-material-pairs  # last: it runs the pipeline with every other model
 	$(PY) -m training.cards models

@@ -62,10 +62,13 @@ STAGES = (
 )
 FRAME = 256  # working resolution of the framed photo and projection
 MIN_REGION_PX = 12  # smaller regions (at the translation's size) give no prediction
-# The material predictor for each pair. Both pairs use the Setting 3 head on the pretrained backbone
-# (issue 13); the heads fine-tuned on translated pairs with L_c are not retrained for it yet.
+# The material predictor for each pair (paper section 4.3). Photo regions (P̂_s's pieces, the regions at the
+# pose, the photo's segments) read the Setting 3 head on the pretrained backbone: fine-tuned on translated
+# training pairs it gained 2 Cat-acc points on Table 2's exemplar pair and lost 4.6 on real photos
+# (docs/ablations.md). The projection pair (Ô_c, O_s) reads that head fine-tuned with L_c
+# (training.material.translated_pairs): a point better on real photos' look-alike shapes.
 EXEMPLAR_PREDICTOR = "material"
-PROJECTION_PREDICTOR = "material"
+PROJECTION_PREDICTOR = "material_projection"
 MATERIAL_BACKBONE = "material_backbone"
 PART_LABELLER = "part_labeller"  # labels and category of parts a file does not name (tmt.shapes.labelling)
 MODEL_NAMES = tuple(
@@ -134,10 +137,21 @@ class TransferPipeline:
     ----------
     models_dir : where the ONNX files live: ``pose``, ``translation_<category>``, and the material
         predictors named by ``EXEMPLAR_PREDICTOR`` and ``PROJECTION_PREDICTOR``.
+    predictors : other (exemplar, projection) predictors: the training of the fine-tuned ones runs the
+        pipeline with the head they start from.
     """
 
-    def __init__(self, models_dir: str | Path | None = None, library=None) -> None:
+    def __init__(
+        self,
+        models_dir: str | Path | None = None,
+        library=None,
+        predictors: tuple[str, str] = (EXEMPLAR_PREDICTOR, PROJECTION_PREDICTOR),
+    ) -> None:
         from tmt.materials import load_library
+
+        self.exemplar_predictor, self.projection_predictor = predictors
+        defaults = {EXEMPLAR_PREDICTOR: predictors[0], PROJECTION_PREDICTOR: predictors[1]}
+        self.model_names = tuple(dict.fromkeys(defaults.get(name, name) for name in MODEL_NAMES))
 
         self.library = library or load_library()
         self.models_dir = models_dir
@@ -148,7 +162,7 @@ class TransferPipeline:
     def load_models(self) -> None:
         """Load every model now (a worker does this at start-up; the CLI waits until the inputs are read,
         so bad input is refused at once). ModelError names a missing or corrupt file."""
-        for name in MODEL_NAMES:
+        for name in self.model_names:
             if name not in self._models:
                 self._models[name] = load_model(name, self.models_dir)
         for name in self._head_backbones():
@@ -157,8 +171,8 @@ class TransferPipeline:
 
     def _head_backbones(self) -> list[str]:
         """The backbones the material heads' sidecars name (a head fine-tuned with its own top stage names its own)."""
-        names = [self._backbone_name(head) for head in (EXEMPLAR_PREDICTOR, PROJECTION_PREDICTOR)]
-        return [n for n in dict.fromkeys(names) if n not in MODEL_NAMES]
+        names = [self._backbone_name(head) for head in (self.exemplar_predictor, self.projection_predictor)]
+        return [n for n in dict.fromkeys(names) if n not in self.model_names]
 
     def _backbone_name(self, head: str) -> str:
         return self._models[head].sidecar.get("backbone", MATERIAL_BACKBONE)
@@ -180,7 +194,7 @@ class TransferPipeline:
     @property
     def model_hashes(self) -> dict[str, str]:
         self.load_models()
-        return {name: self._models[name].sha256 for name in (*MODEL_NAMES, *self._head_backbones())}
+        return {name: self._models[name].sha256 for name in (*self.model_names, *self._head_backbones())}
 
     def renderer(self, size: int) -> ShapeRenderer:
         if size not in self._renderers:
@@ -353,7 +367,7 @@ class TransferPipeline:
 
     def gamut(self, material_id: int) -> np.ndarray | None:
         """The library colours (reference Lab) of a wood's or metal's category, which its tint stays near."""
-        head = self.model(EXEMPLAR_PREDICTOR)
+        head = self.model(self.exemplar_predictor)
         category, lab = head_arrays(head)
         name = head.sidecar["categories"][category[material_id]]
         return lab[category == category[material_id]] if name in NATURAL else None
@@ -366,7 +380,7 @@ class TransferPipeline:
 
     def _predict(self, shape: Shape, prepared, projection, translation, top_k: int):
         """Predictions on both pairs and on the photo regions of the parts P̂_s lacks, then the assignment rule."""
-        backbone = self.model(self._backbone_name(EXEMPLAR_PREDICTOR))
+        backbone = self.model(self._backbone_name(self.exemplar_predictor))
         maps = backbone_maps(backbone, prepared.rgb)  # once: the segmenter and every photo region read them
         size = translation.segmentation.shape[0]
         labels = [p.label for p in shape.parts]
@@ -376,20 +390,20 @@ class TransferPipeline:
         regions = pair_regions(shape, prepared, projection, translation, segmentation)
         photo_labels = [shape.parts[i].label for i in regions.photo_parts]
         on_photo = predict_regions(  # one backbone run for the three kinds of photo region
-            self.model(EXEMPLAR_PREDICTOR), prepared.rgb, prepared.mask,  # the mask at the photo's size
+            self.model(self.exemplar_predictor), prepared.rgb, prepared.mask,  # the mask at the photo's size
             regions.exemplar_masks + regions.photo_masks + regions.segment_masks,
             backbone=backbone, category=shape.category,
             labels=regions.exemplar_labels + photo_labels + regions.segment_labels, maps=maps,
         )
         n_exemplar, n_photo = len(regions.exemplar), len(regions.photo_parts)
         projection_probs = predict_regions(
-            self.model(PROJECTION_PREDICTOR), translation.color, regions.projection_object, regions.projection_masks,
-            backbone=self.model(self._backbone_name(PROJECTION_PREDICTOR)), category=shape.category, labels=regions.projection_labels,
+            self.model(self.projection_predictor), translation.color, regions.projection_object, regions.projection_masks,
+            backbone=self.model(self._backbone_name(self.projection_predictor)), category=shape.category, labels=regions.projection_labels,
         )
         assignments = assign_from(
             shape, regions, on_photo[:n_exemplar], projection_probs, top_k,
             photo_probs=on_photo[n_exemplar : n_exemplar + n_photo], segment_probs=on_photo[n_exemplar + n_photo :],
-            material_category=head_arrays(self.model(EXEMPLAR_PREDICTOR))[0],
+            material_category=head_arrays(self.model(self.exemplar_predictor))[0],
         )
         return assignments, regions
 

@@ -19,6 +19,7 @@ RUNS = {  # model stem -> (training run holding model.pt, module with load_model
     "pose": ("pose", "training.pose.train"),
     "material_backbone": (None, None),  # the pretrained EfficientNet-Lite0, no checkpoint of ours
     "material": ("material/setting3", "training.material.head"),
+    "material_projection": ("material-pairs/projection", "training.material.head"),
     "translation_chair": ("translation-chair", "training.translation.train"),
     "translation_table": ("translation-table", "training.translation.train"),
     "translation_bed": ("translation-bed", "training.translation.train"),

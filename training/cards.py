@@ -13,6 +13,7 @@ RETRAIN = {
     "part_labeller": "make models-labeller (python -m training.labeller)",
     "object_mask": "make models-object-mask (python -m training.object_mask)",
     "material_backbone": "make models-material (exported, not trained: ImageNet weights from PyPI)",
+    "material_projection": "make models-material-pairs (after make models-material and the pipeline's other models)",
     "translation_chair": "make models-translation-chair",
     "translation_table": "make models-translation-table",
     "translation_bed": "make models-translation-bed",
@@ -47,6 +48,19 @@ WHAT = {
         "(`members`; training time is the three heads'). The pipeline scores each material by its category's and "
         "its own probability and by its reference colour's distance to the region's colour "
         "(`services.material_rule`; beta and sigma in the sidecar's colour_rule)."
+    ),
+    "material_projection": (
+        "The projection predictor O of paper section 4.3: the Setting 3 material head (`material`) fine-tuned on "
+        "translated training pairs. Each pair is built like the benchmark's from the training half of the seed range; "
+        "its photo gets the camera-like degradation of the head's own training views and the pipeline runs on it as "
+        "on a user's request. O reads each visible part of the shape on the translated colour Ô_c (O_s) against the "
+        "material the paper's matching gives it; an exemplar predictor P, fine-tuned beside it on the photo regions "
+        "the pipeline reads (P̂_s's pieces, the regions at the pose, the photo segmentation's segments), is tied to it "
+        "by the consistency loss L_c (O's prediction for a part against P's for the P̂_s pieces with its label), and "
+        "every step also replays 256 of the head's own training regions. P is not shipped: the photo regions read "
+        "`material` (P lost points on real photos, docs/ablations.md). The pipeline reads O for a part no photo "
+        "region reaches. Same input, outputs, backbone and colour rule as `material`; the held-out metrics below "
+        "are a tenth of the training pairs, plain argmax."
     ),
     "material_backbone": (
         "The material network's frozen feature extractor: EfficientNet-Lite0 up to its last MBConv block, with "
@@ -139,8 +153,20 @@ SIMPLIFICATIONS = {
             "off-diagonal distance."
         ),
         (
-            "The two predictors fine-tuned on translated pairs with L_c (paper section 4.3) are not retrained on "
-            "this backbone yet: both pairs use this head."
+            "The pipeline reads this head for every photo region; the projection pair reads it fine-tuned on "
+            "translated training pairs with L_c (`material_projection`). Fine-tuned the same way for the photo "
+            "regions it was better on synthetic pairs and worse on real photos (docs/ablations.md)."
+        ),
+    ],
+    "material_projection": [
+        (
+            "Only the head is fine-tuned (the backbone stays frozen, as for `material`), on one degraded copy of each "
+            "of 540 training pairs; the paper fine-tunes the whole network on its translated pairs. The training "
+            "time is the joint run of O and P; the descriptors' time is `material`'s."
+        ),
+        (
+            "L_c compares probability vectors (the expected distance m_O^T D m_P over the linked regions), both "
+            "predictors trained at once rather than one at a time."
         ),
     ],
     "material_backbone": [

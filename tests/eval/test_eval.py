@@ -117,13 +117,14 @@ def test_tmt_eval_end_to_end_writes_the_results_page(tmp_path):
         "material_exemplar_nolc",
         "material_exemplar",
         "material_projection_nolc",
-        "material_projection",
     }
     assert figures["table1"]["setting1"]["mat_acc"] is None
     for row in ("setting3", "colour_nn", "most_common"):
         assert figures["table1"][row]["parts"] > 0
     assert figures["table2"]["exemplar_pair"]["before"]["parts"] > 0
     assert figures["table2"]["exemplar_pair"]["finetuned_lc"]["mat_acc"] is None
+    # the committed projection predictor fine-tuned with L_c is measured without any run
+    assert figures["table2"]["projection_pair"]["finetuned_lc"]["parts"] > 0
     everything = figures["table3"]["all"]
     assert set(everything) == {
         "ours", "ours_library_colours", "photoshape", "photoshape_plus", "photoshape_plus_pretrained", "colour_nn",

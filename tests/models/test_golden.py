@@ -38,8 +38,9 @@ def test_pose_golden():
     np.testing.assert_allclose(decoded["azimuth_deg"], sidecar["golden"]["expected_azimuth_deg"], atol=0.05)
 
 
-def test_material_golden():
-    model, sidecar, x, expected = _golden("material")
+@pytest.mark.parametrize("name", ["material", "material_projection"])
+def test_material_golden(name):
+    model, sidecar, x, expected = _golden(name)
     out = model.run(region=x)
     for output, value in expected.items():
         np.testing.assert_allclose(out[output], value, atol=1e-4, rtol=1e-4)
@@ -48,6 +49,15 @@ def test_material_golden():
     assert len(sidecar["materials"]["ids"]) == 600 and sidecar["materials"]["ids"] == list(range(600))
     assert len(sidecar["materials"]["lab"]) == 600 and sidecar["colour_rule"]["beta"] > 0
     assert sidecar["backbone"] == "material_backbone"
+
+
+def test_projection_predictor_is_the_head_fine_tuned_on_translated_pairs_with_l_c():
+    base, _, x, _ = _golden("material")
+    tuned, sidecar, _, _ = _golden("material_projection")
+    assert sidecar["training"]["config"]["pair_finetune"]["consistency"] > 0
+    held_out = sidecar["metrics"]["validation"]["projection"]  # the training pairs' held-out tenth
+    assert held_out["finetuned_lc"]["cat_acc"] > held_out["before"]["cat_acc"]
+    assert not np.allclose(base.run(region=x)["material_logits"], tuned.run(region=x)["material_logits"], atol=1e-3)
 
 
 def test_material_backbone_golden():
@@ -98,7 +108,7 @@ def test_photo_segmentation_golden(name):
 
 
 @pytest.mark.parametrize(
-    "name", ["pose", "material", "material_backbone", *TRANSLATIONS, *SEGMENTATIONS, *PHOTO_SEGMENTATIONS]
+    "name", ["pose", "material", "material_projection", "material_backbone", *TRANSLATIONS, *SEGMENTATIONS, *PHOTO_SEGMENTATIONS]
 )
 def test_sidecar_says_what_inference_needs(name):
     sidecar = json.loads((MODELS_DIR / f"{name}.json").read_text())

@@ -8,6 +8,7 @@ import json
 import cv2
 import numpy as np
 import pytest
+import torch
 
 from services.material_rule import material_scores
 from services.models import load_model
@@ -16,10 +17,17 @@ from tmt.data.assign import MATERIAL_GROUPS
 from tmt.data.build import BuildConfig, build_dataset
 from tmt.vision.regions import colour_stats, part_context, pool_under_masks, region_colours, to_lab
 from training.material.features import FeatureConfig
-from training.material.fit import colour_floor, fit_material
-from training.material.head import FeatureSet
+from training.material.fit import colour_floor, fit_material, library_arrays
+from training.material.head import FeatureSet, load_head
 from training.material.head_export import export_head
 from training.material.photo_aug import photo_degrade
+from training.material.translated_pairs import (
+    PIECE,
+    PairRegionSet,
+    PairSetConfig,
+    PairTuneConfig,
+    finetune_on_pairs,
+)
 
 
 def test_pooling_is_the_mask_weighted_mean_and_keeps_thin_parts():
@@ -253,3 +261,63 @@ def test_finetune_trains_the_top_stage_resumes_and_exports_it(run, tmp_path):
     s16, s32 = session.run(["features_s16", "features_s32"], {"image": np.zeros((1, 3, 224, 224), np.float32)})
     with torch.no_grad():
         np.testing.assert_allclose(stage.eval()(torch.from_numpy(s16)).numpy(), s32, atol=1e-3)
+
+
+def test_predictors_fine_tuned_on_translated_training_pairs(run, tmp_path, library):
+    """Paper 4.3 / Table 2: pairs from the training half of the seeds, the regions each predictor reads with their
+    truths, the two predictors fine-tuned with and without L_c, exported for the service."""
+    _, out, _ = run
+    logs = []
+    pair_set = PairSetConfig(pairs_per_group=4, seed=5, categories=("chair",))
+    config = PairTuneConfig(steps=8, pairs_per_batch=4, lr=1e-3, consistency=20.0, log_every=1)
+    tuned = tmp_path / "pairs"
+    metrics = finetune_on_pairs(out, tuned, pair_set=pair_set, config=config, data_dir=tmp_path / "data", log=logs.append)
+    records = [json.loads((d / "pair.json").read_text()) for d in sorted((tmp_path / "data").iterdir()) if d.is_dir()]
+    assert len(records) == metrics["pairs"] == 12
+    assert all(r["seed_a"] < 2**31 and r["seed_b"] < 2**31 for r in records)  # never a benchmark shape
+    assert not list((tmp_path / "data").glob("*/photo_unseen_light.png"))
+
+    data = PairRegionSet.load(tuned / "pair_regions.npz")
+    assert len(data.photo_x) > 12 and len(data.projection_x) >= 12 and len(data.links) > 0
+    order = sorted(records, key=lambda r: ["same_family", "different_family", "different_parts"].index(r["group"]))
+    for index, record in enumerate(order):  # a photo row's truth is one of its exemplar's materials, a part's its target's
+        exemplar = {p["material_id"] for p in record["exemplar"]["parts"]}
+        target = {p["material_id"] for p in record["target"]["parts"]}
+        assert set(data.photo_material[data.photo_pair == index]) <= exemplar
+        assert set(data.projection_material[data.projection_pair == index]) <= target
+    assert (data.projection_pair[data.links[:, 0]] == data.photo_pair[data.links[:, 1]]).all()
+    assert (data.photo_kind[data.links[:, 1]] == PIECE).all()
+
+    steps = [r for r in logs if isinstance(r, dict) and "l_c" in r]
+    assert len(steps) == 2 * config.steps and any(r["l_c"] > 0 for r in steps[: config.steps])
+    assert all(r["l_c"] == 0 for r in steps[config.steps :])  # the "no L_c" pair
+    for kind in ("exemplar", "projection"):
+        rows = metrics["validation"][kind]
+        assert set(rows) == {"before", "finetuned", "finetuned_lc"} and rows["before"]["regions"] > 0
+        assert 0 <= rows["finetuned_lc"]["cat_acc"] <= 100
+    # L_c pulls the two predictors together on the linked rows.
+    def disagreement(suffix: str) -> float:
+        D, _ = library_arrays()
+        p, _ = load_head(tuned / f"exemplar{suffix}" / "model.pt")
+        o, _ = load_head(tuned / f"projection{suffix}" / "model.pt")
+        with torch.no_grad():
+            probs_p = torch.softmax(p(torch.from_numpy(data.photo_x[data.links[:, 1]]))[1], -1).numpy()
+            probs_o = torch.softmax(o(torch.from_numpy(data.projection_x[data.links[:, 0]]))[1], -1).numpy()
+        return float(((probs_o @ D) * probs_p).sum(1).mean())
+
+    assert disagreement("") < disagreement("_nolc")
+
+    before = (tuned / "exemplar" / "model.pt").stat().st_mtime
+    finetune_on_pairs(out, tuned, pair_set=pair_set, config=config, data_dir=tmp_path / "data", log=logs.append)
+    assert (tuned / "exemplar" / "model.pt").stat().st_mtime == before  # resumed: nothing retrained
+
+    sidecar = export_head(tuned / "exemplar" / "model.pt", tmp_path / "material_exemplar.onnx", run_dir=out, copy_backbone=False)
+    assert sidecar["parity"]["outputs"]["material_logits"]["max_abs"] < 1e-3
+    assert sidecar["training"]["config"]["pair_finetune"]["consistency"] == 20.0
+    model = load_model("material_exemplar", tmp_path, threads=1)
+    mask = np.zeros((128, 128), bool)
+    mask[40:90, 30:100] = True
+    rgb = np.full((256, 256, 3), 255, np.uint8)
+    rgb[80:180, 60:200] = (140, 90, 50)
+    probs = predict_regions(model, rgb, None, [mask], category="chair", labels=["chair/chair_seat"])
+    assert probs.shape == (1, len(library.specs)) and probs.sum() == pytest.approx(1.0, abs=1e-4)

@@ -25,7 +25,6 @@ from services.models import OnnxModel
 from services.photo_alignment import align_parts
 from services.photo_segmentation import segment_maps, segment_photo
 from services.pipeline import (
-    EXEMPLAR_PREDICTOR,
     MATERIAL_BACKBONE,
     MIN_REGION_PX,
     Inference,
@@ -57,7 +56,7 @@ def align(pipeline: TransferPipeline, inference: Inference) -> Alignment:
     present = [i for i in range(len(inference.shape.parts)) if (aligned == i).sum() >= MIN_REGION_PX]
     shape = inference.shape
     probs = predict_regions(
-        pipeline.model(EXEMPLAR_PREDICTOR), rgb, mask, [aligned == i for i in present],
+        pipeline.model(pipeline.exemplar_predictor), rgb, mask, [aligned == i for i in present],
         category=shape.category, labels=[shape.parts[i].label for i in present],
     )
     return Alignment(
@@ -82,7 +81,7 @@ def photoshape_plus(pipeline: TransferPipeline, inference: Inference, labels: np
     vocab = vocabulary(inference.shape.category)
     found = [int(v) for v in np.unique(labels) if v and (labels == v).sum() >= MIN_REGION_PX]
     probs = predict_regions(
-        pipeline.model(EXEMPLAR_PREDICTOR), rgb, mask, [labels == v for v in found],
+        pipeline.model(pipeline.exemplar_predictor), rgb, mask, [labels == v for v in found],
         category=inference.shape.category, labels=[vocab.path_of(v) for v in found],
     )
     regions = {

@@ -48,6 +48,10 @@ class BenchmarkConfig:
     seed: int = 20261212
     size: int = 256  # photo size in pixels
     categories: tuple[str, ...] = CATEGORIES
+    # False draws the shapes from the training half of the seed range: pairs to fine-tune on
+    # (training.material.translated_pairs), never to evaluate on.
+    held_out: bool = True
+    robustness_photos: bool = True  # the mirrored and unseen-light photos
 
     def pair_ids(self) -> list[tuple[str, str, int]]:
         return [(c, g, k) for c in self.categories for g in GROUPS for k in range(self.pairs_per_group)]
@@ -84,10 +88,11 @@ def _drop_labels(shape: Shape, rng: np.random.Generator) -> tuple[Shape, list[st
     return replace(shape, parts=[p for p in shape.parts if p.label not in dropped]), dropped
 
 
-def _shapes(category: str, group: str, k: int, seed: int) -> tuple[Shape, Shape, dict]:
+def _shapes(category: str, group: str, k: int, seed: int, held_out: bool = True) -> tuple[Shape, Shape, dict]:
     seq = np.random.SeedSequence([seed, _STREAM, CATEGORIES.index(category), GROUPS.index(group), k])
     raw = seq.generate_state(3)
-    seed_a, seed_b = (int(r) % _SEED_HALF + _SEED_HALF for r in raw[:2])
+    half = _SEED_HALF if held_out else 0
+    seed_a, seed_b = (int(r) % _SEED_HALF + half for r in raw[:2])
     rng = np.random.default_rng(int(raw[2]))
     shape_a = generate_shape(category, seed=seed_a)
     info: dict = {"seed_a": seed_a, "seed_b": seed_b}
@@ -117,7 +122,7 @@ def build_pair(
     pair_dir = out / pid
     pair_dir.mkdir(parents=True, exist_ok=True)
     vocab = vocabulary(category)
-    shape_a, shape_b, info = _shapes(category, group, k, config.seed)
+    shape_a, shape_b, info = _shapes(category, group, k, config.seed, config.held_out)
     rng = np.random.default_rng(
         [config.seed, _STREAM, 99, CATEGORIES.index(category), GROUPS.index(group), k]
     )
@@ -139,10 +144,11 @@ def build_pair(
     photo = composite(view.color, background)
     Image.fromarray(photo).save(pair_dir / "photo.png")
     Image.fromarray(view.labels).save(pair_dir / "photo_labels.png")
-    # A left-right mirrored photo: the object seen from -azimuth, mirrored, the pose network's commonest failure.
-    Image.fromarray(np.ascontiguousarray(photo[:, ::-1])).save(pair_dir / "photo_mirrored.png")
-    unseen, _ = renderer.render_color(camera_a, unseen_rig())
-    Image.fromarray(composite(unseen, background)).save(pair_dir / "photo_unseen_light.png")
+    if config.robustness_photos:
+        # A left-right mirrored photo: the object seen from -azimuth, mirrored, the pose network's commonest failure.
+        Image.fromarray(np.ascontiguousarray(photo[:, ::-1])).save(pair_dir / "photo_mirrored.png")
+        unseen, _ = renderer.render_color(camera_a, unseen_rig())
+        Image.fromarray(composite(unseen, background)).save(pair_dir / "photo_unseen_light.png")
     write_glb(shape_b, pair_dir / "shape.glb")
 
     def parts(shape: Shape, materials, srcs=None) -> list[dict]:
@@ -172,6 +178,12 @@ def build_pair(
     return record
 
 
+def _with_defaults(settings: dict) -> dict:
+    """A manifest's settings with the fields added to ``BenchmarkConfig`` since it was written at their defaults."""
+    defaults = json.loads(json.dumps(asdict(BenchmarkConfig())))
+    return {**settings, "config": {**defaults, **settings.get("config", {})}}
+
+
 def build_benchmark(config: BenchmarkConfig, out: str | Path, library=None, log=None) -> list[dict]:
     """Build (or resume) the benchmark in ``out``; returns the pair records in a fixed order."""
     from tmt.materials import load_library
@@ -180,7 +192,7 @@ def build_benchmark(config: BenchmarkConfig, out: str | Path, library=None, log=
     out.mkdir(parents=True, exist_ok=True)
     manifest = out / "manifest.json"
     settings = {"config": asdict(config), "format": 1}
-    if manifest.exists() and json.loads(manifest.read_text()) != json.loads(json.dumps(settings)):
+    if manifest.exists() and _with_defaults(json.loads(manifest.read_text())) != json.loads(json.dumps(settings)):
         raise ValueError(
             f"{out} holds a benchmark built with other settings; remove it or choose another --data"
         )

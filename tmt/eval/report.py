@@ -206,7 +206,11 @@ def write_markdown(path: Path, figures: dict, failures: list[dict]) -> None:
         (
             "(P_c, P̂_s): superpixels of the photo intersected with the translated segmentation, the truth the "
             "dominant true material of each region. (Ô_c, O_s): the translated colour with the projection's parts, "
-            "the truth the exemplar's material for the matching label (else the matching material group's)."
+            "the truth the exemplar's material for the matching label (else the matching material group's). The "
+            "fine-tuned predictors are the Setting 3 head fine-tuned on translated training pairs (`tmt train "
+            "material-pairs`); the pipeline reads the projection predictor with L_c and, for the photo's regions, the "
+            "Setting 3 head: fine-tuned, the exemplar predictor is better here and worse on real photos "
+            "(docs/ablations.md)."
         ),
         "",
         "| pair | predictor | Mat-acc | Cat-acc | Mat-dis | norm. | regions | paper |",

@@ -85,7 +85,7 @@ class Evaluator:
         self.image_size = image_size
         self.renderer = ShapeRenderer(image_size, self.library)
         self._models: dict[str, object] = {}
-        self.floors = Floors(self.pipeline.model("material"))
+        self.floors = Floors(self.model("material"))
 
     def model(self, stem: str):
         """A committed model or an exported variant; None when the variant is not available."""

@@ -3,33 +3,29 @@
 Table 1 compares the material head trained with Settings 1, 2 and 3; only Setting 3 ships
 (``models/material.onnx``). ``make models-material`` trains all three into ``runs/material/``; the
 other two are exported here into ``out/eval/variants/``; without their checkpoints (or torch) their
-rows read "not available". The heads fine-tuned on translated pairs (Table 2) are not retrained
-for the pretrained backbone yet, so their rows read "not available" too.
+rows read "not available". Table 2's predictors fine-tuned on translated pairs come from
+``tmt train material-pairs`` (``runs/material-pairs/``) the same way, but for the projection predictor
+fine-tuned with L_c, which the pipeline reads (``models/material_projection.onnx``).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
+# stem -> (its checkpoint, the `tmt train material` run whose descriptors and colours it reads), under runs/
 VARIANT_RUNS = {
-    "material_setting1": "material/setting1/model.pt",
-    "material_setting2": "material/setting2/model.pt",
-}
-
-# Table 2's fine-tuned heads: no training run makes them for the pretrained backbone yet.
-NOT_RETRAINED = (
-    "material_exemplar_nolc",
-    "material_exemplar",
-    "material_projection_nolc",
-    "material_projection",
-)
+    "material_setting1": ("material/setting1/model.pt", "material"),
+    "material_setting2": ("material/setting2/model.pt", "material"),
+    "material_exemplar_nolc": ("material-pairs/exemplar_nolc/model.pt", "material"),
+    "material_exemplar": ("material-pairs/exemplar/model.pt", "material"),
+    "material_projection_nolc": ("material-pairs/projection_nolc/model.pt", "material"),
+}  # material_projection (with L_c) is committed: the pipeline's projection predictor
 
 
 def export_variants(runs_dir: Path, out_dir: Path, log=print) -> tuple[dict[str, Path], dict[str, str]]:
     """Returns (stem -> ONNX path for the available variants, stem -> why for the missing ones)."""
-    found = {}
-    missing = {stem: "not retrained for the pretrained backbone (issue 13)" for stem in NOT_RETRAINED}
-    for stem, rel in VARIANT_RUNS.items():
+    found, missing = {}, {}
+    for stem, (rel, run) in VARIANT_RUNS.items():
         checkpoint, onnx_path = runs_dir / rel, out_dir / f"{stem}.onnx"
         if not checkpoint.exists():
             missing[stem] = f"no checkpoint {checkpoint}"
@@ -44,6 +40,6 @@ def export_variants(runs_dir: Path, out_dir: Path, log=print) -> tuple[dict[str,
             continue
         log(f"exporting {checkpoint} -> {onnx_path}")
         # The variants share the committed backbone (services.predict.backbone_for finds it in models/).
-        export_head(checkpoint, onnx_path, run_dir=checkpoint.parents[1], copy_backbone=False)
+        export_head(checkpoint, onnx_path, run_dir=runs_dir / run, copy_backbone=False)
         found[stem] = onnx_path
     return found, missing

@@ -44,6 +44,20 @@ def _tune_material(args: argparse.Namespace) -> int:
     return 0
 
 
+def _tune_on_pairs(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from training.material.translated_pairs import PairSetConfig, PairTuneConfig, finetune_on_pairs
+
+    pair_set = PairSetConfig(pairs_per_group=args.pairs_per_group, seed=args.seed)
+    data = Path(args.data or f"data/tune-pairs-{pair_set.pairs_per_group}-{pair_set.seed}")
+    config = PairTuneConfig(steps=args.steps, consistency=args.consistency)
+    log = lambda line: print(line if isinstance(line, str) else json.dumps(line), file=sys.stderr, flush=True)
+    metrics = finetune_on_pairs(Path(args.run), Path(args.out), pair_set=pair_set, config=config, data_dir=data, log=log)
+    print(json.dumps(metrics["validation"], indent=2))
+    return 0
+
+
 def _export_material_head(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -52,8 +66,11 @@ def _export_material_head(args: argparse.Namespace) -> int:
     run = Path(args.run)
     metrics_path = run / "metrics.json"
     metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
-    checkpoint = run / f"setting{args.setting}" / "model.pt"
-    sidecar = export_head(checkpoint, args.out, run_dir=run, metrics=metrics)
+    checkpoint = Path(args.checkpoint) if args.checkpoint else run / f"setting{args.setting}" / "model.pt"
+    if args.checkpoint:
+        tuned_metrics = checkpoint.parents[1] / "metrics.json"
+        metrics = json.loads(tuned_metrics.read_text()) if tuned_metrics.exists() else {}
+    sidecar = export_head(checkpoint, args.out, run_dir=run, metrics=metrics, copy_backbone=not args.checkpoint, floors=not args.checkpoint)
     print(json.dumps({k: sidecar[k] for k in ("onnx", "backbone", "input", "outputs", "parity", "golden", "colour_rule")}, indent=2))
     return 0
 
@@ -92,11 +109,27 @@ def add_train_parser(train_subparsers: argparse._SubParsersAction) -> None:
     tune.add_argument("--steps", type=_positive, default=1500)
     tune.add_argument("--seed", type=int, default=0)
     tune.set_defaults(func=_tune_material)
+    pairs = train_subparsers.add_parser(
+        "material-pairs",
+        help="the exemplar and projection predictors fine-tuned on translated training pairs, with and without L_c "
+        "(paper 4.3, Table 2; builds the pairs, resumes)",
+    )
+    pairs.add_argument("--run", default="runs/material", help="the `tmt train material` run (its Setting 3 head)")
+    pairs.add_argument("--out", default="runs/material-pairs", help="{exemplar,projection}{,_nolc}/, metrics.json")
+    pairs.add_argument("--data", default=None, help="training pairs directory (default data/tune-pairs-N-SEED)")
+    pairs.add_argument("--pairs-per-group", type=_positive, default=40, help="pairs per category and group")
+    pairs.add_argument("--seed", type=int, default=20261223)
+    pairs.add_argument("--steps", type=_positive, default=1500)
+    pairs.add_argument("--consistency", type=float, default=1.0, help="the weight of L_c in the L_c pair")
+    pairs.set_defaults(func=_tune_on_pairs)
 
 
 def add_export_parser(export_subparsers: argparse._SubParsersAction) -> None:
     head = export_subparsers.add_parser("material", help="the material head and the shared backbone, from `tmt train material`")
     head.add_argument("--run", default="runs/material", help="the `tmt train material` run directory")
     head.add_argument("--setting", type=int, choices=(1, 2, 3), default=3)
+    head.add_argument(
+        "--checkpoint", default=None, help="a fine-tuned head (`tmt train material-pairs`) instead of the run's Setting"
+    )
     head.add_argument("--out", default="models/material.onnx")
     head.set_defaults(func=_export_material_head)

@@ -67,6 +67,7 @@ def export_head(
     backbone: str = "material_backbone",
     metrics: dict | None = None,
     copy_backbone: bool = True,
+    floors: bool = True,
 ) -> dict:
     """``run_dir`` is the ``tmt train material`` directory: features, rule and colours are read from it."""
     import onnx
@@ -100,7 +101,7 @@ def export_head(
         for path in [backbone_src, sidecar_path(backbone_src), *golden_paths(backbone_src)]:
             shutil.copy2(path, out.parent / path.name)
 
-    floors = write_floor_table(run_dir, out)
+    floor_table = write_floor_table(run_dir, out) if floors else {}  # the evaluation reads the Setting 3 head's
     library = load_library()
     config = ckpt["head_config"]
     sidecar = {
@@ -141,7 +142,7 @@ def export_head(
             "head": config,
         },
         "metrics": metrics or {},
-        "floors": floors,
+        "floors": floor_table,
         "parity": report,
         "golden": {"input": golden_in.name, "output": golden_out.name, "expected_material": mat.argmax(-1).tolist(), "expected_category": cat.argmax(-1).tolist()},
         "library_spec_sha256": library.spec_sha,
