@@ -4,8 +4,9 @@ A label's parts read the photo three ways: the exemplar pair (P_c, P̂_s), its s
 averaged by area; the photo region they cover at the estimated pose (the projection warped onto the
 photo's silhouette, ``services.photo_alignment``); and the photo's own segmentation's segment of the label
 (``services.photo_segmentation``). Each reading that has the label votes with its share (``SEGMENT_SHARE``
-for the segmentation, the rest split by ``PHOTO_SHARE``). A part no photo reading has takes the
-prediction made on the projection pair (Ô_c, O_s). A part hidden in the projection as well inherits from
+for the segmentation, the rest split by ``PHOTO_SHARE``). Where the region at the pose is a label's only
+photo reading, the projection pair (Ô_c, O_s) votes beside it (``LONE_POSE_PROJECTION``). A part no photo
+reading has takes the prediction made on the projection pair. A part hidden in the projection as well inherits from
 a visible part with the same label, else the same material group (legs with legs, frame with frame),
 else the whole object's mean, so every part gets a material.
 """
@@ -30,6 +31,10 @@ PHOTO_SEGMENTATION = "photo_segmentation"
 # is split as above between P̂_s and the photo region at the pose. Chosen on tmt eval and tmt eval --real
 # (docs/ablations.md, session 19): 0.5 and 0.67 tie on synthetic pairs, 0.67 is a point better on real photos.
 SEGMENT_SHARE = 0.67
+# The projection pair's weight against the region at the pose when that region is a label's only photo reading.
+# Measured on tmt eval and tmt eval --real (docs/ablations.md, session 20): neutral there (Cat-acc -0.09, real pool
+# -1 group, look-alike +-1), and GlamVelvetSofa's legs and feet come back metal from 10 of its 18 real photos' parts, not 6.
+LONE_POSE_PROJECTION = 1.0
 
 
 @dataclass
@@ -107,7 +112,13 @@ def assign_parts(
             votes.append((SEGMENT_SHARE, _weighted(segment_regions[label])))
         # A part with no region of its own at the pose still shares its label's (one material per label).
         if photo_by_label.get(label) and (votes or photo_regions.get(index)):
+            alone = not votes
             votes.append(((1.0 - SEGMENT_SHARE) * PHOTO_SHARE, _weighted(photo_by_label[label])))
+            if alone and projection_regions.get(index):
+                # Neither P̂_s nor the segmentation finds the label, so the region at the pose is where the pose
+                # puts the part, often on another one (a sofa's thin legs on its body): the projection pair
+                # votes beside it.
+                votes.append((votes[0][0] * LONE_POSE_PROJECTION, _weighted(projection_regions[index])))
         if votes:
             total = sum(w for w, _ in votes)
             probs = sum(w * p for w, p in votes) / total

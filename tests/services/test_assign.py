@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from services.assign import EXEMPLAR_PAIR, PHOTO_SEGMENTATION, PROJECTION_PAIR, RegionPrediction, assign_parts
+from services.assign import (
+    EXEMPLAR_PAIR,
+    PHOTO_PROJECTION,
+    PHOTO_SEGMENTATION,
+    PROJECTION_PAIR,
+    RegionPrediction,
+    assign_parts,
+)
 
 LEG = "chair/chair_base/regular_leg_base/leg"
 SEAT = "chair/chair_seat/seat_surface/seat_single_surface"
@@ -60,3 +67,17 @@ def test_a_label_only_the_photos_segmentation_finds_reads_the_photo_not_the_tran
     seat, leg = assign_parts("chair", parts, {}, projection, material_category=CATEGORY, segment_regions=segmented)
     assert seat.material_id == 5 and seat.source == PHOTO_SEGMENTATION
     assert leg.material_id == 4 and leg.source == PROJECTION_PAIR
+
+
+def test_a_label_only_the_region_at_the_pose_reads_also_hears_the_projection_pair():
+    """Neither P̂_s nor the photo's segmentation finds the legs; where the pose puts them lies on the sofa's fabric
+    (a little more fabric than metal there), while Ô_c reads them metal: the two together make them metal. Where
+    P̂_s has the label, the region at the pose votes beside it and the projection pair stays out."""
+    parts = [("seat", SEAT), ("leg_0", LEG)]
+    at_pose = {0: [RegionPrediction(_onto(5, 0.9), 380)], 1: [RegionPrediction(_onto(5, 0.45), 40)]}
+    projection = {0: [RegionPrediction(_onto(5, 0.9), 300)], 1: [RegionPrediction(_onto(4, 0.9), 30)]}
+    seat, leg = assign_parts("chair", parts, {}, projection, photo_regions=at_pose, material_category=CATEGORY)
+    assert seat.material_id == 5 and leg.material_id == 4 and leg.source == PHOTO_PROJECTION
+    translated = {LEG: [RegionPrediction(_onto(5, 0.6), 30)]}
+    leg = assign_parts("chair", parts, translated, projection, photo_regions=at_pose, material_category=CATEGORY)[1]
+    assert leg.material_id == 5 and leg.source == EXEMPLAR_PAIR
