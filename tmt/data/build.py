@@ -16,6 +16,7 @@ Layout of a build directory::
 
 from __future__ import annotations
 
+import json
 import sys
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -121,6 +122,11 @@ def build_shape(config: BuildConfig, index: int, out: Path, renderer: ShapeRende
     }
     write_json(shape_dir / "done.json", record)
     return record
+
+
+def build_category(data_dir: Path) -> str:
+    """The category a build directory was made for (its manifest's)."""
+    return json.loads((Path(data_dir) / "manifest.json").read_text())["config"]["category"]
 
 
 def build_dataset(

@@ -23,6 +23,7 @@ keeps pairs that have it).
 from __future__ import annotations
 
 import json
+from collections import Counter
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -212,6 +213,30 @@ def build_benchmark(config: BenchmarkConfig, out: str | Path, library=None, log=
     if renderer is not None:
         renderer.close()
     return records
+
+
+def exemplar_truth(pair_dir: Path, record: dict, box, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """The exemplar's true label ids in the framed photo's frame (``box`` of ``prepare_photo``, at ``size``) and a
+    lookup from label id to the exemplar's material for it (-1: none); ``lookup[labels]`` is the material map."""
+    from PIL import Image
+
+    from tmt.vision.crop import crop_resize
+
+    labels = crop_resize(np.array(Image.open(pair_dir / "photo_labels.png")), box, size, nearest=True)
+    vocab = vocabulary(record["category"])
+    lookup = np.full(256, -1, np.int64)
+    for part in record["exemplar"]["parts"]:
+        lookup[vocab.id_of(part["label"])] = part["material_id"]
+    return labels, lookup
+
+
+def dominant_material(material_map: np.ndarray, mask: np.ndarray, area: int) -> int | None:
+    """The most common true material under a region of ``area`` pixels, None unless half of it is on the object."""
+    values = material_map[mask]
+    values = values[values >= 0]
+    if len(values) == 0 or len(values) < area // 2:
+        return None
+    return int(Counter(values.tolist()).most_common(1)[0][0])
 
 
 def camera_from(record: dict, key: str = "target_camera") -> Camera:

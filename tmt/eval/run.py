@@ -10,12 +10,10 @@ photo and on the photo under unseen lighting.
 from __future__ import annotations
 
 import time
-from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from PIL import Image
 
 from services.colour_check import over_white
 from services.models import ModelError, load_model
@@ -31,12 +29,12 @@ from tmt.eval.baselines import (
     pretrained_segmentation,
     unet_segmentation,
 )
-from tmt.eval.benchmark import camera_from
+from tmt.eval.benchmark import camera_from, dominant_material, exemplar_truth
 from tmt.eval.floors import FLOORS, Floors
 from tmt.eval.metrics import lab_distance, part_scores, rig_from_json
 from tmt.labels import vocabulary
 from tmt.render.renderer import RenderPart, ShapeRenderer
-from tmt.vision.crop import crop_resize, resize_mask, resize_rgb
+from tmt.vision.crop import resize_mask, resize_rgb
 
 # "ours" is the product's result, its materials tinted to the photo's colour (services.colour_match);
 # "ours_library_colours" is the same materials as the library has them.
@@ -179,17 +177,13 @@ class Evaluator:
         size = inference.translation.segmentation.shape[0]
         rgb, mask = resize_rgb(inference.prepared.rgb, size), resize_mask(inference.prepared.mask, size)
         vocab = vocabulary(category)
-        full_labels = np.array(Image.open(pair_dir / "photo_labels.png"))
-        true_labels = crop_resize(full_labels, inference.prepared.box, size, nearest=True)
-        label_material = {vocab.id_of(p["label"]): p["material_id"] for p in record["exemplar"]["parts"]}
-        lookup = np.full(256, -1, np.int64)  # label id -> the exemplar's material (-1: none)
-        lookup[list(label_material)] = list(label_material.values())
+        true_labels, lookup = exemplar_truth(pair_dir, record, inference.prepared.box, size)
         material_map = lookup[true_labels]
 
         # Table 1: the material network on the exemplar's true part regions (the part's own material).
         present = [int(v) for v in np.unique(true_labels) if v and (true_labels == v).sum() >= MIN_REGION_PX]
         region_masks = [true_labels == v for v in present]
-        region_truth = [label_material[v] for v in present]
+        region_truth = [int(lookup[v]) for v in present]
         region_labels = [vocab.path_of(v) for v in present]
         for setting, stem in TABLE1.items():
             ids = self._predict_ids(
@@ -204,11 +198,10 @@ class Evaluator:
         regions = material_regions(inference.segments, inference.translation.segmentation)
         ex_masks, ex_truth, ex_labels = [], [], []
         for r in regions:
-            values = material_map[r.mask]
-            values = values[values >= 0]
-            if len(values) >= r.area // 2:  # mostly on the object: the dominant true material is the truth
+            truth_r = dominant_material(material_map, r.mask, r.area)
+            if truth_r is not None:  # mostly on the object: the dominant true material is the truth
                 ex_masks.append(r.mask)
-                ex_truth.append(Counter(values.tolist()).most_common(1)[0][0])
+                ex_truth.append(truth_r)
                 ex_labels.append(vocab.path_of(r.label_id))
         proj_parts = resize_mask(inference.projection.parts + 1, size, keep_values=True) - 1
         visible = [i for i in range(len(shape.parts)) if (proj_parts == i).sum() >= MIN_REGION_PX]

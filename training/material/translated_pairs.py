@@ -21,7 +21,6 @@ import copy
 import json
 import shutil
 import time
-from collections import Counter
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -31,11 +30,10 @@ import torch
 
 from services.pipeline import TransferOptions, TransferPipeline
 from services.predict import backbone_for, backbone_maps, head_context, region_descriptors
-from tmt.eval.benchmark import BenchmarkConfig, build_benchmark
-from tmt.labels import CATEGORIES, vocabulary
-from tmt.vision.crop import crop_resize
+from tmt.eval.benchmark import BenchmarkConfig, build_benchmark, dominant_material, exemplar_truth
+from tmt.labels import CATEGORIES
 from training.common import save_checkpoint, start_run, write_json
-from training.material.head import FeatureSet, load_head, swap_context
+from training.material.head import FeatureSet, load_head, predict_logits, swap_context
 from training.material.losses import LossWeights, class_loss, consistency_loss, normalised_distances
 from training.material.photo_aug import photo_degrade
 
@@ -121,8 +119,6 @@ def pair_regions_of(
     pipeline: TransferPipeline, pair_dir: Path, record: dict, rng: np.random.Generator | None = None, degrade: float = 0.0
 ) -> dict:
     """The regions of one pair, their descriptors and truths (the arrays of ``PairRegionSet`` for one pair)."""
-    from PIL import Image
-
     category = record["category"]
     inference = pipeline.infer(
         _photo_bytes(pair_dir, rng or np.random.default_rng(0), degrade),
@@ -133,11 +129,7 @@ def pair_regions_of(
     )
     shape, regions, prepared = inference.shape, inference.regions, inference.prepared
     size = inference.translation.segmentation.shape[0]
-    vocab = vocabulary(category)
-    true_labels = crop_resize(np.array(Image.open(pair_dir / "photo_labels.png")), prepared.box, size, nearest=True)
-    lookup = np.full(256, -1, np.int64)  # label id -> the exemplar's material (-1: none)
-    for part in record["exemplar"]["parts"]:
-        lookup[vocab.id_of(part["label"])] = part["material_id"]
+    true_labels, lookup = exemplar_truth(pair_dir, record, prepared.box, size)
     material_map = lookup[true_labels]
 
     masks = regions.exemplar_masks + regions.photo_masks + regions.segment_masks
@@ -145,11 +137,10 @@ def pair_regions_of(
     kinds = [PIECE] * len(regions.exemplar) + [AT_POSE] * len(regions.photo_parts) + [SEGMENT] * len(regions.segment_masks)
     keep, truth = [], []
     for i, mask in enumerate(masks):
-        values = material_map[mask]
-        values = values[values >= 0]
-        if len(values) and len(values) >= mask.sum() // 2:  # mostly on the object: its dominant true material
+        material = dominant_material(material_map, mask, int(mask.sum()))
+        if material is not None:  # mostly on the object: its dominant true material
             keep.append(i)
-            truth.append(Counter(values.tolist()).most_common(1)[0][0])
+            truth.append(material)
     head = pipeline.model(pipeline.exemplar_predictor)
     backbone = backbone_for(head)
     masks, labels, kinds = [masks[i] for i in keep], [labels[i] for i in keep], [kinds[i] for i in keep]
@@ -291,20 +282,13 @@ def tune_predictors(
     return exemplar.eval(), projection.eval()
 
 
-@torch.no_grad()
-def _material_ids(model, x: np.ndarray) -> np.ndarray:
-    if len(x) == 0:
-        return np.zeros(0, np.int64)
-    return model(torch.from_numpy(x))[1].argmax(-1).numpy()
-
-
 def validation_scores(model, x: np.ndarray, truth: np.ndarray, D: np.ndarray, material_category: np.ndarray) -> dict:
     """Mat-acc and Cat-acc in %, normalised Mat-dis of the plain argmax (no colour rule) on held-out pairs' rows."""
     from tmt.eval.metrics import mean_offdiagonal
 
     if len(truth) == 0:
         return {"regions": 0}
-    predicted = _material_ids(model, x)
+    predicted = predict_logits(model, x)[1].argmax(-1)
     return {
         "mat_acc": round(100.0 * float((predicted == truth).mean()), 2),
         "cat_acc": round(100.0 * float((material_category[predicted] == material_category[truth]).mean()), 2),

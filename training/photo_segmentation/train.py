@@ -16,6 +16,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from tmt.data.build import build_category
 from tmt.labels import vocabulary
 from training.common import (
     load_checkpoint,
@@ -86,17 +87,13 @@ def evaluate(model: PartDecoder, data: MapSet, n_labels: int, batch: int = 64) -
     return metrics
 
 
-def category_of(data_dir: Path) -> str:
-    return json.loads((data_dir / "manifest.json").read_text())["config"]["category"]
-
-
 def train(
     config: TrainConfig, data_dir: str | Path, out_dir: str | Path, backbone: str | Path, log=None, stop_at: int | None = None
 ) -> dict | None:
     """Build the maps (once), then train (or resume) into ``out_dir``. ``stop_at``: checkpoint and return None
     at that step, as an interrupted run would (the tests resume from there)."""
     data_dir, out_dir = Path(data_dir), Path(out_dir)
-    category = category_of(data_dir)
+    category = build_category(data_dir)
     n_labels = len(vocabulary(category))
     model_config = DecoderConfig(**{**config.model.to_dict(), "n_labels": n_labels})
     emit = start_run(out_dir, config.threads, config.seed, log)

@@ -6,7 +6,6 @@ A run directory holds ``train.log``, ``checkpoints/last.pt`` (resumed from), ``m
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -15,6 +14,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from tmt.data.build import build_category
 from tmt.labels import vocabulary
 from training.common import (
     from_preset,
@@ -61,10 +61,6 @@ class TrainConfig:
         return asdict(self)
 
 
-def _category(data_dir: Path) -> str:
-    return json.loads((data_dir / "manifest.json").read_text())["config"]["category"]
-
-
 def evaluate(model: SegNet, data: SegmentationSet, n_classes: int, batch: int = 32) -> dict:
     model.eval()
     predicted = []
@@ -83,7 +79,7 @@ def train(
     """Train (or resume) into ``out_dir``. ``stop_at``: checkpoint and return None at that step, as an
     interrupted run would (the tests resume from there)."""
     data_dir, out_dir = Path(data_dir), Path(out_dir)
-    category = _category(data_dir)
+    category = build_category(data_dir)
     n_classes = len(vocabulary(category)) + 1
     model_config = SegNetConfig(**{**config.model.to_dict(), "n_classes": n_classes})
     emit = start_run(out_dir, config.threads, config.seed, log)
