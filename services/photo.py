@@ -12,7 +12,7 @@ from __future__ import annotations
 import io
 import logging
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from struct import error as struct_error  # PIL raises it on some malformed headers
 
@@ -90,6 +90,7 @@ class PreparedPhoto:
     rgb : (size, size, 3) uint8; mask : (size, size) bool; box : the crop in source pixels;
     full_mask : (h, w) bool, the object mask at the photo's resolution.
     mask_source : how the mask was found (``separate_object_with_source``).
+    cutout : (h, w, 3) uint8, the cut-out at the photo's resolution, from which ``framed`` frames it at other sizes.
     """
 
     rgb: np.ndarray
@@ -97,6 +98,20 @@ class PreparedPhoto:
     box: CropBox
     full_mask: np.ndarray
     mask_source: str = "given"
+    cutout: np.ndarray | None = field(default=None, repr=False, compare=False)
+    _framed: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def framed(self, size: int) -> tuple[np.ndarray, np.ndarray]:
+        """(rgb, mask) in the same square at ``size`` px: the material head reads texture at a finer frame than
+        the pose and translation networks need (the photo's own pixels, not ``rgb`` scaled up)."""
+        if size == self.rgb.shape[0] or self.cutout is None:
+            return self.rgb, self.mask
+        if size not in self._framed:
+            self._framed[size] = (
+                crop_resize(self.cutout, self.box, size, fill=CUTOUT_FILL),
+                crop_resize(self.full_mask.astype(np.uint8), self.box, size, nearest=True).astype(bool),
+            )
+        return self._framed[size]
 
 
 def _sniff(data: bytes) -> str | None:
@@ -361,4 +376,4 @@ def prepare_photo(photo: Photo, mask: np.ndarray, size: int, mask_source: str = 
     # Outside the photo is background too, so the square is padded with the same white.
     rgb = crop_resize(cutout, box, size, fill=CUTOUT_FILL)
     crop_mask = crop_resize(mask.astype(np.uint8), box, size, nearest=True).astype(bool)
-    return PreparedPhoto(rgb=rgb, mask=crop_mask, box=box, full_mask=mask, mask_source=mask_source)
+    return PreparedPhoto(rgb=rgb, mask=crop_mask, box=box, full_mask=mask, mask_source=mask_source, cutout=cutout)

@@ -31,7 +31,7 @@ from services.photo_segmentation import (
     to_shape_labels,
 )
 from services.pose import PoseEstimate, estimate_pose
-from services.predict import backbone_maps, head_arrays, predict_regions
+from services.predict import backbone_maps, head_arrays, head_frame, input_size, predict_regions
 from services.previews import render_previews
 from services.projection import Projection, render_parts, semantic_projection
 from services.silhouette_legs import with_silhouette_legs
@@ -45,6 +45,7 @@ from tmt.shapes import Shape, read_glb
 from tmt.shapes.labelling.labeller import INPUT_NAME as LABELLER_INPUT
 from tmt.shapes.labelling.labeller import PartLabeller
 from tmt.vision.crop import resize_mask, resize_rgb
+from tmt.vision.regions import BACKBONE_SIZE
 
 Progress = Callable[[str, float], None]
 
@@ -380,8 +381,11 @@ class TransferPipeline:
 
     def _predict(self, shape: Shape, prepared, projection, translation, top_k: int):
         """Predictions on both pairs and on the photo regions of the parts P̂_s lacks, then the assignment rule."""
+        head = self.model(self.exemplar_predictor)
         backbone = self.model(self._backbone_name(self.exemplar_predictor))
-        maps = backbone_maps(backbone, prepared.rgb)  # once: the segmenter and every photo region read them
+        maps = backbone_maps(self.model(MATERIAL_BACKBONE), prepared.rgb)  # once: the segmenter's, and the regions'
+        # The photo regions read the shared maps unless their head reads its own backbone or frame (finer texture).
+        shared = backbone is self.model(MATERIAL_BACKBONE) and head_frame(head) in (None, FRAME) and input_size(head) == BACKBONE_SIZE
         size = translation.segmentation.shape[0]
         labels = [p.label for p in shape.parts]
         segmentation = segment_maps(self.model(segmentation_model_name(shape.category)), maps, resize_mask(prepared.mask, size))
@@ -390,10 +394,11 @@ class TransferPipeline:
         regions = pair_regions(shape, prepared, projection, translation, segmentation)
         photo_labels = [shape.parts[i].label for i in regions.photo_parts]
         on_photo = predict_regions(  # one backbone run for the three kinds of photo region
-            self.model(self.exemplar_predictor), prepared.rgb, prepared.mask,  # the mask at the photo's size
+            head, prepared.rgb, prepared.mask,  # the mask at the photo's size
             regions.exemplar_masks + regions.photo_masks + regions.segment_masks,
             backbone=backbone, category=shape.category,
-            labels=regions.exemplar_labels + photo_labels + regions.segment_labels, maps=maps,
+            labels=regions.exemplar_labels + photo_labels + regions.segment_labels, maps=maps if shared else None,
+            photo=prepared,
         )
         n_exemplar, n_photo = len(regions.exemplar), len(regions.photo_parts)
         projection_probs = predict_regions(
@@ -403,7 +408,7 @@ class TransferPipeline:
         assignments = assign_from(
             shape, regions, on_photo[:n_exemplar], projection_probs, top_k,
             photo_probs=on_photo[n_exemplar : n_exemplar + n_photo], segment_probs=on_photo[n_exemplar + n_photo :],
-            material_category=head_arrays(self.model(self.exemplar_predictor))[0],
+            material_category=head_arrays(head)[0],
         )
         return assignments, regions
 

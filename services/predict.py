@@ -14,7 +14,8 @@ import numpy as np
 
 from services.material_rule import material_scores
 from services.models import MODELS_DIR, OnnxModel, load_model
-from tmt.vision.regions import REGION_LAB, backbone_input, describe_regions, part_context
+from services.photo import PreparedPhoto
+from tmt.vision.regions import BACKBONE_SIZE, REGION_LAB, backbone_input, describe_regions, part_context
 
 _BACKBONES: dict[Path, OnnxModel] = {}
 _HEAD_ARRAYS: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # head sha256 -> its sidecar's arrays
@@ -30,9 +31,19 @@ def backbone_for(model: OnnxModel) -> OnnxModel:
     return _BACKBONES[key]
 
 
-def backbone_maps(backbone: OnnxModel, rgb: np.ndarray) -> dict[str, np.ndarray]:
-    """The backbone's feature maps of one framed image, shallow to deep (name -> (1, C, h, w))."""
-    return backbone.run(image=backbone_input(rgb))
+def backbone_maps(backbone: OnnxModel, rgb: np.ndarray, size: int = BACKBONE_SIZE) -> dict[str, np.ndarray]:
+    """The backbone's feature maps of one framed image read at ``size`` px, shallow to deep (name -> (1, C, h, w))."""
+    return backbone.run(image=backbone_input(rgb, size))
+
+
+def input_size(head: OnnxModel) -> int:
+    """The side a head's backbone maps are read at (the shared backbone takes any multiple of 32)."""
+    return int(head.sidecar.get("input_size", BACKBONE_SIZE))
+
+
+def head_frame(model: OnnxModel) -> int | None:
+    """The side of the framed photo a head's regions are read from (None: whatever image it is given)."""
+    return model.sidecar.get("frame")
 
 
 def region_descriptors(
@@ -42,10 +53,12 @@ def region_descriptors(
     context: np.ndarray | None = None,
     object_mask: np.ndarray | None = None,
     maps: dict[str, np.ndarray] | None = None,
+    size: int = BACKBONE_SIZE,
 ) -> np.ndarray:
-    """``maps``: the backbone's maps of ``rgb`` when already computed (``backbone_maps``)."""
+    """``maps``: the backbone's maps of ``rgb`` when already computed (``backbone_maps``); ``size``: the side the
+    backbone reads ``rgb`` at (the head's ``input_size``)."""
     run = (lambda x: list(maps.values())) if maps is not None else (lambda x: list(backbone.run(image=x).values()))
-    return describe_regions(run, rgb, np.stack(region_masks), context, object_mask)
+    return describe_regions(run, rgb, np.stack(region_masks), context, object_mask, size)
 
 
 def head_arrays(model: OnnxModel) -> tuple[np.ndarray, np.ndarray]:
@@ -79,6 +92,7 @@ def predict_regions(
     category: str | None = None,
     labels: list[str | None] | None = None,
     maps: dict[str, np.ndarray] | None = None,
+    photo: PreparedPhoto | None = None,
 ) -> np.ndarray:
     """Material probabilities for each region of one image.
 
@@ -88,13 +102,20 @@ def predict_regions(
     the object's pixels; pass it at the image's size, where thin parts still have pixels of their own.
     ``labels``: each region's PartNet label path in ``category`` (None where unknown), for heads
     trained with the part context. ``maps``: the backbone's maps of ``rgb``, when already computed.
+    ``photo``: the framed photo ``rgb`` is, which gives the head its own frame (``head_frame``) when that is
+    another size (the regions' masks and ``maps`` are then read at that frame; ``maps`` must be of it).
     Returns (R, n_materials) float32.
     """
     n_materials = len(model.sidecar["materials"]["ids"])
     if not region_masks:
         return np.zeros((0, n_materials), np.float32)
+    frame = head_frame(model)
+    if photo is not None and frame is not None and frame != rgb.shape[0]:
+        rgb, object_mask = photo.framed(frame)
     context = head_context(model, category, labels, len(region_masks))
-    descriptors = region_descriptors(backbone or backbone_for(model), rgb, region_masks, context, object_mask, maps)
+    descriptors = region_descriptors(
+        backbone or backbone_for(model), rgb, region_masks, context, object_mask, maps, input_size(model)
+    )
     out = model.run(region=descriptors)
     material_category, material_lab = head_arrays(model)
     rule = model.sidecar["colour_rule"]

@@ -191,6 +191,41 @@ def test_export_gives_the_service_a_working_predictor(run, tmp_path):
         assert np.linalg.norm(lab[probs[0].argmax()] - region) <= np.linalg.norm(lab[plain[0].argmax()] - region)
 
 
+def test_a_head_trained_at_a_finer_frame_reads_the_photo_there(library, tmp_path):
+    """Renders at 256 px framed at 512 and read at 448: the head's sidecar says so, and the service frames the
+    user's photo at 512 from its own pixels (not the 256 px working frame scaled up) for that head."""
+    from services.photo import Photo, prepare_photo
+
+    data = tmp_path / "data"
+    build_dataset(BuildConfig("chair", shapes=5, views=2, seed=4, size=256, test_every=5), data, library=library)
+    config = FeatureConfig(copies=1, frame=512, backbone_size=448)
+    metrics = fit_material([data], tmp_path / "run", settings=(3,), steps=20, feature_config=config, workers=1,
+                           log=lambda *_: None)
+    assert metrics["frame"] == 512 and metrics["backbone_size"] == 448
+    backbone = json.loads((tmp_path / "run" / "material_backbone.json").read_text())
+    assert backbone["parity"]["at_2x"]["outputs"]["features_s4"]["max_abs"] < 1e-3  # one file, any size
+    sidecar = export_head(tmp_path / "run" / "setting3" / "model.pt", tmp_path / "models" / "material.onnx",
+                          run_dir=tmp_path / "run")
+    assert (sidecar["frame"], sidecar["input_size"]) == (512, 448)
+    model = load_model("material", tmp_path / "models", threads=1)
+    rng = np.random.default_rng(0)
+    photo_rgb = np.full((900, 900, 3), 255, np.uint8)
+    photo_rgb[200:700, 250:650] = rng.integers(0, 255, (500, 400, 3), dtype=np.uint8)  # fine texture
+    mask = np.zeros((900, 900), bool)
+    mask[200:700, 250:650] = True
+    prepared = prepare_photo(Photo(photo_rgb, None, "test"), mask, 256)
+    fine_rgb, fine_mask = prepared.framed(512)
+    assert fine_rgb.shape == (512, 512, 3) and fine_mask.shape == (512, 512) and prepared.framed(256)[0] is prepared.rgb
+    # The same square: the fine frame scaled down is the working frame.
+    assert np.abs(cv2.resize(fine_rgb, (256, 256), interpolation=cv2.INTER_AREA).astype(int) - prepared.rgb).mean() < 12
+    region = [cv2.resize(prepared.mask.astype(np.uint8), (128, 128), interpolation=cv2.INTER_NEAREST) > 0]
+    read = predict_regions(model, prepared.rgb, prepared.mask, region, photo=prepared)
+    direct = predict_regions(model, fine_rgb, fine_mask, region)
+    scaled_up = predict_regions(model, prepared.rgb, prepared.mask, region)
+    assert np.allclose(read, direct, atol=1e-6)
+    assert not np.allclose(read, scaled_up, atol=1e-4)
+
+
 def test_an_ensemble_averages_its_members_and_exports_as_one_graph(run, tmp_path):
     import torch
 

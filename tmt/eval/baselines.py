@@ -57,7 +57,7 @@ def align(pipeline: TransferPipeline, inference: Inference) -> Alignment:
     shape = inference.shape
     probs = predict_regions(
         pipeline.model(pipeline.exemplar_predictor), rgb, mask, [aligned == i for i in present],
-        category=shape.category, labels=[shape.parts[i].label for i in present],
+        category=shape.category, labels=[shape.parts[i].label for i in present], photo=inference.prepared,
     )
     return Alignment(
         aligned, {i: [RegionPrediction(p, int((aligned == i).sum()))] for i, p in zip(present, probs)}
@@ -82,7 +82,7 @@ def photoshape_plus(pipeline: TransferPipeline, inference: Inference, labels: np
     found = [int(v) for v in np.unique(labels) if v and (labels == v).sum() >= MIN_REGION_PX]
     probs = predict_regions(
         pipeline.model(pipeline.exemplar_predictor), rgb, mask, [labels == v for v in found],
-        category=inference.shape.category, labels=[vocab.path_of(v) for v in found],
+        category=inference.shape.category, labels=[vocab.path_of(v) for v in found], photo=inference.prepared,
     )
     regions = {
         vocab.path_of(v): [RegionPrediction(p, int((labels == v).sum()))] for v, p in zip(found, probs)

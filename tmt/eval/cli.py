@@ -14,6 +14,7 @@ from tmt.cli_args import positive_int
 REPO = Path(__file__).resolve().parents[2]
 QUICK_PAIRS = 2
 REAL_SHAPES = 2  # shapes per real photo
+PHOTO_SIZE = 256  # the exemplar photos' side
 
 
 def _eval(args: argparse.Namespace) -> int:
@@ -32,8 +33,9 @@ def _eval(args: argparse.Namespace) -> int:
 
     started = time.perf_counter()
     per_group = args.pairs_per_group or (QUICK_PAIRS if args.quick else 24)
-    config = BenchmarkConfig(pairs_per_group=per_group, seed=args.seed)
-    data_dir = Path(args.data or REPO / "data" / f"benchmark-{per_group}-{args.seed}")
+    config = BenchmarkConfig(pairs_per_group=per_group, seed=args.seed, size=args.photo_size)
+    sized = "" if args.photo_size == 256 else f"-{args.photo_size}px"
+    data_dir = Path(args.data or REPO / "data" / f"benchmark-{per_group}-{args.seed}{sized}")
     docs_dir = Path(args.docs or (REPO / "out" / "eval-quick" if args.quick else REPO / "docs"))
     records = build_benchmark(config, data_dir, log=log)
     log(f"benchmark: {len(records)} pairs in {data_dir} ({time.perf_counter() - started:.0f} s)")
@@ -52,6 +54,7 @@ def _eval(args: argparse.Namespace) -> int:
             "tmt eval"
             + (" --quick" if args.quick else "")
             + (f" --pairs-per-group {args.pairs_per_group}" if args.pairs_per_group else "")
+            + (f" --photo-size {args.photo_size}" if args.photo_size != PHOTO_SIZE else "")
         )
         meta = {
             "command": command,
@@ -59,6 +62,7 @@ def _eval(args: argparse.Namespace) -> int:
             "pairs": len(records),
             "pairs_per_group": per_group,
             "seed": args.seed,
+            "photo_size": args.photo_size,
             "models": models,
             "missing": missing,
             "quick": args.quick,
@@ -163,7 +167,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--seed", type=int, default=20261212)
     p.add_argument(
-        "--data", default=None, help="benchmark directory (built or resumed; default data/benchmark-N-SEED)"
+        "--photo-size",
+        type=positive_int,
+        default=PHOTO_SIZE,
+        help=f"the exemplar photos' side in pixels (default {PHOTO_SIZE}: texture a camera would see)",
+    )
+    p.add_argument(
+        "--data", default=None, help="benchmark directory (built or resumed; default data/benchmark-N-SEED[-Spx])"
     )
     p.add_argument(
         "--docs", default=None, help="where results.md, results.json and results/ go (default docs/)"

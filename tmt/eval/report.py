@@ -165,7 +165,8 @@ def write_markdown(path: Path, figures: dict, failures: list[dict]) -> None:
         (
             f"Written by `{m['command']}` in {m['wall_s'] / 60:.1f} min on this machine (2 CPU cores), "
             f"commit `{m['commit'][:12]}`{' (with uncommitted changes)' if m['dirty'] else ''}, {m['date']}. "
-            f"{m['pairs']} pairs ({m['pairs_per_group']} per category and group, seed {m['seed']}); "
+            f"{m['pairs']} pairs ({m['pairs_per_group']} per category and group, seed {m['seed']}, "
+            f"exemplar photos {m.get('photo_size', 256)} px); "
             "every shape is from the held-out half of the seed range, in no training set. "
             "Figures: `docs/results.json`. Models measured (sha256, first 12):"
         ),

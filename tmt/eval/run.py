@@ -105,11 +105,14 @@ class Evaluator:
     def _score(self, assigned, truth) -> dict:
         return part_scores(assigned, truth, self.D, self.material_category)
 
-    def _predict_ids(self, stem: str, rgb, mask, region_masks, category: str, labels: list[str]) -> list[int] | None:
+    def _predict_ids(
+        self, stem: str, rgb, mask, region_masks, category: str, labels: list[str], photo=None
+    ) -> list[int] | None:
+        """``photo``: the framed photo ``rgb`` is, so a head with its own frame reads the photo's pixels there."""
         model = self.model(stem)
         if model is None:
             return None
-        probs = predict_regions(model, rgb, mask, region_masks, category=category, labels=labels)
+        probs = predict_regions(model, rgb, mask, region_masks, category=category, labels=labels, photo=photo)
         return [int(p.argmax()) for p in probs]
 
     def _render(self, shape, materials: list[int], camera, rig, tints=None) -> tuple[np.ndarray, np.ndarray]:
@@ -187,7 +190,8 @@ class Evaluator:
         region_labels = [vocab.path_of(v) for v in present]
         for setting, stem in TABLE1.items():
             ids = self._predict_ids(
-                stem, inference.prepared.rgb, inference.prepared.mask, region_masks, category, region_labels
+                stem, inference.prepared.rgb, inference.prepared.mask, region_masks, category, region_labels,
+                inference.prepared,
             )
             if ids is not None:
                 result.table1[setting] = self._score(ids, region_truth)
@@ -208,14 +212,14 @@ class Evaluator:
         pr_masks, pr_truth = [proj_parts == i for i in visible], [truth_all[i] for i in visible]
         pr_labels = [shape.parts[i].label for i in visible]
         pair_inputs = {
-            "exemplar_pair": (inference.prepared.rgb, mask, ex_masks, ex_truth, ex_labels),
-            "projection_pair": (inference.translation.color, proj_parts >= 0, pr_masks, pr_truth, pr_labels),
+            "exemplar_pair": (inference.prepared.rgb, mask, ex_masks, ex_truth, ex_labels, inference.prepared),
+            "projection_pair": (inference.translation.color, proj_parts >= 0, pr_masks, pr_truth, pr_labels, None),
         }
         for pair, rows in TABLE2.items():
-            image, object_mask, region_masks_2, truth_2, labels_2 = pair_inputs[pair]
+            image, object_mask, region_masks_2, truth_2, labels_2, photo = pair_inputs[pair]
             result.table2[pair] = {}
             for row, stem in rows.items():
-                ids = self._predict_ids(stem, image, object_mask, region_masks_2, category, labels_2)
+                ids = self._predict_ids(stem, image, object_mask, region_masks_2, category, labels_2, photo)
                 if ids is not None:
                     result.table2[pair][row] = self._score(ids, truth_2)
 

@@ -27,9 +27,8 @@ CONTEXT = slice(POOLED_CHANNELS, POOLED_CHANNELS + len(MATERIAL_GROUPS))  # the 
 REGION_LAB = slice(-6, -3)  # the region's mean Lab colour: the colour statistics are always last
 
 
-def backbone_input(rgb: np.ndarray) -> np.ndarray:
-    """(S, S, 3) uint8 RGB -> (1, 3, 224, 224) float32 in [-1, 1]."""
-    size = BACKBONE_SIZE
+def backbone_input(rgb: np.ndarray, size: int = BACKBONE_SIZE) -> np.ndarray:
+    """(S, S, 3) uint8 RGB -> (1, 3, size, size) float32 in [-1, 1]."""
     if rgb.shape[0] != size:
         interp = cv2.INTER_AREA if rgb.shape[0] > size else cv2.INTER_LINEAR
         rgb = cv2.resize(rgb, (size, size), interpolation=interp)
@@ -114,12 +113,13 @@ def describe_regions(
     masks: np.ndarray | Sequence[np.ndarray],
     context: np.ndarray | None = None,
     object_mask: np.ndarray | None = None,
+    size: int = BACKBONE_SIZE,
 ) -> np.ndarray:
     """Descriptors of the regions of one image: pooled backbone features, the part context when given
     (``part_context``), then the 6 colour statistics (always last; ``region_colours``).
 
-    run_backbone : (1, 3, 224, 224) -> feature maps (1, C_k, h_k, w_k), shallow to deep.
-    rgb : (H, H, 3) uint8, the object cut out over white (any size: the backbone sees it at 224 px).
+    run_backbone : (1, 3, size, size) -> feature maps (1, C_k, h_k, w_k), shallow to deep.
+    rgb : (H, H, 3) uint8, the object cut out over white (any size: the backbone sees it at ``size`` px).
     masks : R masks (S, S) bool, S need not be H; the colour statistics are taken at H.
     object_mask : the object's mask (any square size), which the colour statistics keep to.
     Returns (R, sum C_k + 6) float32.
@@ -127,6 +127,6 @@ def describe_regions(
     masks = np.asarray(masks, bool)
     if len(masks) == 0:
         return np.zeros((0, 0), np.float32)
-    maps = [m[0] for m in run_backbone(backbone_input(rgb))]
+    maps = [m[0] for m in run_backbone(backbone_input(rgb, size))]
     parts = [pool_under_masks(maps, masks), *([] if context is None else [context]), region_colours(rgb, masks, object_mask)]
     return np.concatenate(parts, axis=1).astype(np.float32)

@@ -21,7 +21,9 @@ def _fit_material(args: argparse.Namespace) -> int:
         args.out,
         settings=tuple(args.settings),
         steps=args.steps,
-        feature_config=FeatureConfig(copies=args.copies, seed=args.seed, keep_maps=args.keep_maps),
+        feature_config=FeatureConfig(
+            copies=args.copies, seed=args.seed, keep_maps=args.keep_maps, frame=args.frame, backbone_size=args.backbone_size
+        ),
         workers=args.workers,
         seed=args.seed,
         head_seed=args.head_seed,
@@ -98,6 +100,10 @@ def add_train_parser(train_subparsers: argparse._SubParsersAction) -> None:
         "--members", type=_positive, default=1, help="heads per Setting trained from successive seeds, averaged as one"
     )
     fit.add_argument("--keep-maps", action="store_true", help="keep each view's stride-16 map for `tmt train material-tune`")
+    fit.add_argument("--frame", type=_positive, default=256, help="side of the framed cut-out the regions are read from")
+    fit.add_argument(
+        "--backbone-size", type=_positive, default=224, help="the backbone's input side (a multiple of 32; 224: the shared file)"
+    )
     fit.set_defaults(func=_fit_material)
     tune = train_subparsers.add_parser(
         "material-tune",

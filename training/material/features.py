@@ -31,7 +31,7 @@ from tmt.vision.crop import crop_resize
 from tmt.vision.regions import BACKBONE_SIZE, describe_regions, mask_weights, part_context
 from training.material.photo_aug import photo_degrade
 
-FRAME = 256  # services.pipeline.FRAME
+FRAME = 256  # services.pipeline.FRAME: the default frame
 REGION_SIZE = 128  # the translation network's size, where the pipeline's regions live
 MIN_PART_PX = 12
 TUNED_INPUT = 2  # the backbone output the fine-tuned stage starts from (stride 16, after block 10)
@@ -46,6 +46,11 @@ class FeatureConfig:
     pieces_per_label: int = 2
     context: bool = True  # each region's part group in its descriptor (tmt.vision.regions.part_context)
     keep_maps: bool = False  # also keep each image's stride-16 map and its regions' stride-32 weights (finetune.py)
+    # The framed cut-out's side and the backbone's input side. Texture is what tells one library material of a
+    # category from the next: renders at 512 px framed at 512 and read at 448 carry it, at 256 / 224 it is mostly
+    # gone (docs/ablations.md, session 21).
+    frame: int = FRAME
+    backbone_size: int = BACKBONE_SIZE
     seed: int = 0
 
 
@@ -74,7 +79,7 @@ def label_paths(assignment: dict) -> dict[int, str]:
     return {int(part["label_id"]): part["label"] for part in assignment.values()}
 
 
-def photo_like_view(rgb, alpha, true_mask, rng, degrade: float, separate_share: float) -> PreparedPhoto:
+def photo_like_view(rgb, alpha, true_mask, rng, degrade: float, separate_share: float, frame: int = FRAME) -> PreparedPhoto:
     """A view as the service would get it as a photo: degraded like a camera's, cut out with its alpha, its true
     mask or, for ``separate_share`` of the views over a background, the service's colour separation; framed."""
     rgb, _ = photo_degrade(rgb, rng, degrade)
@@ -83,13 +88,13 @@ def photo_like_view(rgb, alpha, true_mask, rng, degrade: float, separate_share: 
         estimated = separate_background(rgb)
         if 0.01 <= estimated.mean() <= 0.97:
             mask = estimated
-    return prepare_photo(Photo(rgb, alpha, "render"), mask, FRAME)
+    return prepare_photo(Photo(rgb, alpha, "render"), mask, frame)
 
 
 def view_regions(rgb, alpha, label, true_mask, label_material, rng, config: FeatureConfig):
-    """One degraded copy of a view -> (framed 256 px RGB, its object mask, (R, 128, 128) masks, material ids,
-    kinds, label ids)."""
-    prepared = photo_like_view(rgb, alpha, true_mask, rng, config.degrade, config.separate_share)
+    """One degraded copy of a view -> (framed RGB at ``config.frame``, its object mask, (R, 128, 128) masks,
+    material ids, kinds, label ids)."""
+    prepared = photo_like_view(rgb, alpha, true_mask, rng, config.degrade, config.separate_share, config.frame)
     labels = crop_resize(label, prepared.box, REGION_SIZE, nearest=True)
     small_mask = cv2.resize(prepared.mask.astype(np.uint8), (REGION_SIZE,) * 2, interpolation=cv2.INTER_NEAREST) > 0
     labels = np.where(small_mask, labels, 0)
@@ -156,7 +161,7 @@ def shape_features(job: tuple[str, str, int, dict]) -> dict:
                 if config.context:
                     names = [paths[i] for i in region_labels]
                     context = part_context(names[0].split("/")[0], names)
-                rows.append(describe_regions(run, framed, np.stack(masks), context, object_mask))
+                rows.append(describe_regions(run, framed, np.stack(masks), context, object_mask, config.backbone_size))
                 materials += mats
                 kinds += kind
                 if config.keep_maps:

@@ -134,10 +134,10 @@ def fit_material(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
+    feature_config = feature_config or FeatureConfig(seed=seed)
     backbone = out_dir / "material_backbone.onnx"
     if not backbone.exists():
         export_backbone(backbone)
-    feature_config = feature_config or FeatureConfig(seed=seed)
     paths = {}
     for split, config in (("train", feature_config), ("test", replace(feature_config, copies=1, seed=seed + 1))):
         paths[split] = build_features(data_dirs, split, backbone, out_dir / f"features_{split}.npz", config, workers=workers, log=log)
@@ -148,6 +148,8 @@ def fit_material(
     per_material = np.bincount(full_train.material, minlength=len(D))
     metrics: dict = {
         "data_dirs": [str(d) for d in data_dirs],
+        "frame": feature_config.frame,
+        "backbone_size": feature_config.backbone_size,
         "regions": {"train": len(train), "validation": len(val), "test": len(test)},
         "regions_per_material": {
             "min": int(per_material.min()),

@@ -69,7 +69,8 @@ def export_head(
     copy_backbone: bool = True,
     floors: bool = True,
 ) -> dict:
-    """``run_dir`` is the ``tmt train material`` directory: features, rule and colours are read from it."""
+    """``run_dir`` is the ``tmt train material`` directory: features, rule and colours are read from it; the
+    frame and backbone input size its descriptors were made at go into the sidecar."""
     import onnx
     import onnxruntime
 
@@ -81,6 +82,8 @@ def export_head(
     rule = json.loads((Path(checkpoint).parent / "rule.json").read_text())
     material_lab = np.load(run_dir / "material_lab.npy")
     test = FeatureSet.load(run_dir / "features_test.npz")
+    features = test.meta.get("config", {})
+    size, frame = int(features.get("backbone_size", BACKBONE_SIZE)), int(features.get("frame", 256))
     pick = np.random.default_rng(0).choice(len(test), size=min(64, len(test)), replace=False)
     inputs = test.x[np.sort(pick)].astype(np.float32)
     export_onnx(model, torch.from_numpy(inputs[:1]), out, input_name=INPUT_NAME, output_names=OUTPUT_NAMES)
@@ -110,7 +113,9 @@ def export_head(
         "onnx": out.name,
         "opset": OPSET,
         "backbone": backbone,
-        "input_size": BACKBONE_SIZE,
+        "input_size": size,
+        # The side of the framed cut-out the regions are read from (services.predict frames the photo at it).
+        "frame": frame,
         "input": {"name": INPUT_NAME, "shape": ["batch", config["in_dim"]], "dtype": "float32"},
         "outputs": {
             "category_logits": ["batch", config["n_categories"]],
@@ -121,7 +126,8 @@ def export_head(
             "function": "tmt.vision.regions.describe_regions",
             "layout": "the backbone's four feature maps (strides 4, 8, 16, 32) averaged under the region's mask, "
             f"then {', '.join(COLOUR_STATS)} of the region in CIE Lab at the mask's resolution",
-            "image": "the object cut out over white and framed (services.photo.prepare_photo), resized to 224 px",
+            "image": f"the object cut out over white and framed at {frame} px (services.photo.prepare_photo), "
+            f"resized to {size} px",
         },
         **_context(test),
         "categories": list(CATEGORIES),

@@ -28,8 +28,15 @@ import cv2
 import numpy as np
 import torch
 
-from services.pipeline import TransferOptions, TransferPipeline
-from services.predict import backbone_for, backbone_maps, head_context, region_descriptors
+from services.pipeline import FRAME, TransferOptions, TransferPipeline
+from services.predict import (
+    backbone_for,
+    backbone_maps,
+    head_context,
+    head_frame,
+    input_size,
+    region_descriptors,
+)
 from tmt.eval.benchmark import BenchmarkConfig, build_benchmark, dominant_material, exemplar_truth
 from tmt.labels import CATEGORIES
 from training.common import save_checkpoint, start_run, write_json
@@ -145,18 +152,18 @@ def pair_regions_of(
     backbone = backbone_for(head)
     masks, labels, kinds = [masks[i] for i in keep], [labels[i] for i in keep], [kinds[i] for i in keep]
     photo_x = np.zeros((0, head.sidecar["input"]["shape"][1]), np.float32)
+    size = input_size(head)  # the side its backbone maps are read at
     if masks:
         context = head_context(head, category, labels, len(masks))
-        photo_x = region_descriptors(
-            backbone, prepared.rgb, masks, context, prepared.mask, backbone_maps(backbone, prepared.rgb)
-        )
+        rgb, object_mask = prepared.framed(head_frame(head) or FRAME)  # the head's own frame
+        photo_x = region_descriptors(backbone, rgb, masks, context, object_mask, backbone_maps(backbone, rgb, size), size)
     target = record["target"]["parts"]
     projection_labels = regions.projection_labels
     projection_x = np.zeros((0, photo_x.shape[1]), np.float32)
     if regions.projection_masks:
         context = head_context(head, category, projection_labels, len(projection_labels))
         projection_x = region_descriptors(
-            backbone, inference.translation.color, regions.projection_masks, context, regions.projection_object
+            backbone, inference.translation.color, regions.projection_masks, context, regions.projection_object, size=size
         )
     links = [
         (k, r)
