@@ -83,6 +83,11 @@ data/pairs-chair/split.json: ; $(TMT) data pairs --category chair --pairs 800 --
 data/pairs-table/split.json: ; $(TMT) data pairs --category table --pairs 400 --seed 12 --out data/pairs-table
 data/pairs-bed/split.json: ; $(TMT) data pairs --category bed --pairs 300 --seed 13 --out data/pairs-bed
 WORLD := data/chair/split.json data/table/split.json data/bed/split.json
+# The same shapes, views and materials rendered at 512 px: the material head reads texture there (docs/ablations.md).
+data512/chair/split.json: ; $(TMT) data build --category chair --shapes 900 --views 3 --seed 101 --size 512 --out data512/chair
+data512/table/split.json: ; $(TMT) data build --category table --shapes 600 --views 3 --seed 202 --size 512 --out data512/table
+data512/bed/split.json: ; $(TMT) data build --category bed --shapes 300 --views 4 --seed 303 --size 512 --out data512/bed
+WORLD512 := data512/chair/split.json data512/table/split.json data512/bed/split.json
 
 models-pose: setup-train $(WORLD)  ## retrain and export the camera pose network (a head on the material network's pretrained backbone)
 	$(PY) -m training.pose.on_backbone --data data/chair data/table data/bed --out runs/pose-backbone --export models/pose.onnx
@@ -93,9 +98,10 @@ models-labeller: setup-train  ## the part labeller: labels and category of unlab
 models-object-mask: setup-train $(WORLD)  ## the learned object mask: renders set into drawn rooms (~60 min)
 	$(PY) -m training.object_mask --train 16000 --val 500 --epochs 10 --out runs/object_mask --export models/object_mask.onnx
 
-models-material: setup-train $(WORLD)  ## the material network: pretrained backbone, Settings 1-3 heads, colour rule (Setting 3 ships)
+models-material: setup-train $(WORLD) $(WORLD512)  ## the material network: pretrained backbone, Settings 1-3 heads at the 512 px frame, colour rule (Setting 3 ships); the 256 px run is the projection predictor's base (~2 h)
 	$(TMT) train material --data data/chair data/table data/bed --out runs/material --steps 6000 --copies 2 --workers 2 --context-noise 0.25 --members 3
-	$(TMT) export material --run runs/material --setting 3 --out models/material.onnx
+	$(TMT) train material --data data512/chair data512/table data512/bed --out runs/material-hr --frame 512 --backbone-size 448 --steps 6000 --copies 2 --workers 2 --context-noise 0.25 --members 3
+	$(TMT) export material --run runs/material-hr --setting 3 --out models/material.onnx
 
 models-material-pairs: setup-train  ## the exemplar and projection predictors fine-tuned on translated training pairs with L_c (paper 4.3, Table 2; needs the pipeline's other models and runs/material; ~20 min)
 	$(TMT) train material-pairs --run runs/material --out runs/material-pairs --pairs-per-group 60

@@ -70,6 +70,12 @@ MIN_REGION_PX = 12  # smaller regions (at the translation's size) give no predic
 # (training.material.translated_pairs): a point better on real photos' look-alike shapes.
 EXEMPLAR_PREDICTOR = "material"
 PROJECTION_PREDICTOR = "material_projection"
+# The Setting 3 head at the 256 px frame votes beside the exemplar predictor (512 px frame) on every photo region,
+# with this share: it reads the shared 224 px maps the segmenter needs anyway, so it costs one small MLP. The 512 px
+# head reads texture, which a small or soft photo scaled up to 512 px lacks; alone it took a teal slipper chair's
+# thin wooden legs for fabric (docs/ablations.md, session 21).
+EXEMPLAR_COMPANION = "material_256"
+COMPANION_SHARE = 0.3
 MATERIAL_BACKBONE = "material_backbone"
 PART_LABELLER = "part_labeller"  # labels and category of parts a file does not name (tmt.shapes.labelling)
 MODEL_NAMES = tuple(
@@ -78,6 +84,7 @@ MODEL_NAMES = tuple(
             "pose",
             MATERIAL_BACKBONE,
             EXEMPLAR_PREDICTOR,
+            EXEMPLAR_COMPANION,
             PROJECTION_PREDICTOR,
             PART_LABELLER,
             OBJECT_MASK,
@@ -151,8 +158,11 @@ class TransferPipeline:
         from tmt.materials import load_library
 
         self.exemplar_predictor, self.projection_predictor = predictors
+        # Another exemplar predictor (the training of the fine-tuned ones) is read alone.
+        self.exemplar_companion = EXEMPLAR_COMPANION if predictors[0] == EXEMPLAR_PREDICTOR else None
         defaults = {EXEMPLAR_PREDICTOR: predictors[0], PROJECTION_PREDICTOR: predictors[1]}
-        self.model_names = tuple(dict.fromkeys(defaults.get(name, name) for name in MODEL_NAMES))
+        names = (defaults.get(name, name) for name in MODEL_NAMES if name != EXEMPLAR_COMPANION or self.exemplar_companion)
+        self.model_names = tuple(dict.fromkeys(names))
 
         self.library = library or load_library()
         self.models_dir = models_dir
@@ -400,6 +410,16 @@ class TransferPipeline:
             labels=regions.exemplar_labels + photo_labels + regions.segment_labels, maps=maps if shared else None,
             photo=prepared,
         )
+        if self.exemplar_companion:
+            companion = self.model(self.exemplar_companion)
+            on_photo = (1.0 - COMPANION_SHARE) * on_photo + COMPANION_SHARE * predict_regions(
+                companion, prepared.rgb, prepared.mask,
+                regions.exemplar_masks + regions.photo_masks + regions.segment_masks,
+                backbone=self.model(self._backbone_name(self.exemplar_companion)), category=shape.category,
+                labels=regions.exemplar_labels + photo_labels + regions.segment_labels,
+                maps=maps if input_size(companion) == BACKBONE_SIZE and head_frame(companion) in (None, FRAME) else None,
+                photo=prepared,
+            )
         n_exemplar, n_photo = len(regions.exemplar), len(regions.photo_parts)
         projection_probs = predict_regions(
             self.model(self.projection_predictor), translation.color, regions.projection_object, regions.projection_masks,

@@ -114,6 +114,7 @@ def test_tmt_eval_end_to_end_writes_the_results_page(tmp_path):
     assert set(figures["meta"]["missing"]) == {
         "material_setting1",
         "material_setting2",
+        "material_256",
         "material_exemplar_nolc",
         "material_exemplar",
         "material_projection_nolc",

@@ -38,7 +38,7 @@ def test_pose_golden():
     np.testing.assert_allclose(decoded["azimuth_deg"], sidecar["golden"]["expected_azimuth_deg"], atol=0.05)
 
 
-@pytest.mark.parametrize("name", ["material", "material_projection"])
+@pytest.mark.parametrize("name", ["material", "material_256", "material_projection"])
 def test_material_golden(name):
     model, sidecar, x, expected = _golden(name)
     out = model.run(region=x)
@@ -51,8 +51,14 @@ def test_material_golden(name):
     assert sidecar["backbone"] == "material_backbone"
 
 
+def test_the_exemplar_predictor_reads_the_photo_at_512_px_its_companion_and_the_projection_predictor_at_256():
+    frames = {name: (_golden(name)[1].get("frame", 256), _golden(name)[1]["input_size"]) for name in
+              ("material", "material_256", "material_projection")}
+    assert frames == {"material": (512, 448), "material_256": (256, 224), "material_projection": (256, 224)}
+
+
 def test_projection_predictor_is_the_head_fine_tuned_on_translated_pairs_with_l_c():
-    base, _, x, _ = _golden("material")
+    base, _, x, _ = _golden("material_256")
     tuned, sidecar, _, _ = _golden("material_projection")
     assert sidecar["training"]["config"]["pair_finetune"]["consistency"] > 0
     held_out = sidecar["metrics"]["validation"]["projection"]  # the training pairs' held-out tenth
@@ -108,7 +114,7 @@ def test_photo_segmentation_golden(name):
 
 
 @pytest.mark.parametrize(
-    "name", ["pose", "material", "material_projection", "material_backbone", *TRANSLATIONS, *SEGMENTATIONS, *PHOTO_SEGMENTATIONS]
+    "name", ["pose", "material", "material_256", "material_projection", "material_backbone", *TRANSLATIONS, *SEGMENTATIONS, *PHOTO_SEGMENTATIONS]
 )
 def test_sidecar_says_what_inference_needs(name):
     sidecar = json.loads((MODELS_DIR / f"{name}.json").read_text())

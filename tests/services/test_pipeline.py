@@ -99,7 +99,7 @@ def test_sample_transfer_is_valid_and_complete(pipeline, tmp_path, library):
     assert set(r["timings_ms"]) >= {"load", "segment", "pose", "projection", "translation", "predict", "export"}
     models_dir = pipeline.pose.path.parent
     assert set(r["models"]) == {
-        "pose", "material_backbone", "material", "material_projection", "part_labeller", "object_mask", "translation_chair", "translation_table",
+        "pose", "material_backbone", "material", "material_256", "material_projection", "part_labeller", "object_mask", "translation_chair", "translation_table",
         "translation_bed", "photo_segmentation_chair", "photo_segmentation_table", "photo_segmentation_bed",
     }
     for name, digest in r["models"].items():

@@ -14,7 +14,7 @@ from tmt.cli_args import positive_int
 REPO = Path(__file__).resolve().parents[2]
 QUICK_PAIRS = 2
 REAL_SHAPES = 2  # shapes per real photo
-PHOTO_SIZE = 256  # the exemplar photos' side
+PHOTO_SIZE = 512  # the exemplar photos' side: the material head reads texture at a 512 px frame (docs/ablations.md)
 
 
 def _eval(args: argparse.Namespace) -> int:

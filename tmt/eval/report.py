@@ -40,6 +40,7 @@ NAMES = {
     "setting1": "Setting 1 (L_cat + L_mat)",
     "setting2": "Setting 2 (+ L_dis)",
     "setting3": "Setting 3 (metric, then 2)",
+    "setting3_256": "Setting 3 at the 256 px frame (renders at 256, backbone at 224)",
     "before": "before fine-tuning",
     "finetuned": "fine-tuned, no L_c",
     "finetuned_lc": "fine-tuned with L_c",
@@ -208,10 +209,10 @@ def write_markdown(path: Path, figures: dict, failures: list[dict]) -> None:
             "(P_c, P̂_s): superpixels of the photo intersected with the translated segmentation, the truth the "
             "dominant true material of each region. (Ô_c, O_s): the translated colour with the projection's parts, "
             "the truth the exemplar's material for the matching label (else the matching material group's). The "
-            "fine-tuned predictors are the Setting 3 head fine-tuned on translated training pairs (`tmt train "
-            "material-pairs`); the pipeline reads the projection predictor with L_c and, for the photo's regions, the "
-            "Setting 3 head: fine-tuned, the exemplar predictor is better here and worse on real photos "
-            "(docs/ablations.md)."
+            "fine-tuned predictors are the Setting 3 head at the 256 px frame (`runs/material`) fine-tuned on "
+            "translated training pairs (`tmt train material-pairs`); 'before' is the shipped head, read at the 512 px "
+            "frame. The pipeline reads the projection predictor with L_c and, for the photo's regions, the shipped "
+            "Setting 3 head (docs/ablations.md)."
         ),
         "",
         "| pair | predictor | Mat-acc | Cat-acc | Mat-dis | norm. | regions | paper |",
@@ -340,7 +341,7 @@ def plots(figures: dict, out_dir: Path) -> None:
         bars(
             ax,
             [f"S{i}" for i in (1, 2, 3)],
-            {"ours": [t1[s][key] for s in TABLE1], "paper": [PAPER["table1"][s][idx] for s in TABLE1]},
+            {"ours": [t1[s][key] for s in PAPER["table1"]], "paper": [PAPER["table1"][s][idx] for s in PAPER["table1"]]},
             label,
             f"Table 1: {label}",
         )

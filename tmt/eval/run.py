@@ -40,7 +40,12 @@ from tmt.vision.crop import resize_mask, resize_rgb
 # "ours_library_colours" is the same materials as the library has them.
 METHODS = ("ours", "ours_library_colours", "photoshape", "photoshape_plus", "photoshape_plus_pretrained", *FLOORS)
 # Table 1 (synthetic pairs) and Table 2 (translated pairs): name -> model file stem (committed or variant).
-TABLE1 = {"setting1": "material_setting1", "setting2": "material_setting2", "setting3": "material"}
+TABLE1 = {
+    "setting1": "material_setting1",
+    "setting2": "material_setting2",
+    "setting3": "material",
+    "setting3_256": "material_256",  # the same Setting 3 trained and read at the 256 px frame (the 224 px backbone)
+}
 TABLE2 = {
     "exemplar_pair": {
         "before": "material",

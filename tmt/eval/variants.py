@@ -14,8 +14,9 @@ from pathlib import Path
 
 # stem -> (its checkpoint, the `tmt train material` run whose descriptors and colours it reads), under runs/
 VARIANT_RUNS = {
-    "material_setting1": ("material/setting1/model.pt", "material"),
-    "material_setting2": ("material/setting2/model.pt", "material"),
+    "material_setting1": ("material-hr/setting1/model.pt", "material-hr"),
+    "material_setting2": ("material-hr/setting2/model.pt", "material-hr"),
+    "material_256": ("material/setting3/model.pt", "material"),
     "material_exemplar_nolc": ("material-pairs/exemplar_nolc/model.pt", "material"),
     "material_exemplar": ("material-pairs/exemplar/model.pt", "material"),
     "material_projection_nolc": ("material-pairs/projection_nolc/model.pt", "material"),

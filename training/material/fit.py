@@ -145,6 +145,7 @@ def fit_material(
     full_train, test = FeatureSet.load(paths["train"]), FeatureSet.load(paths["test"])
     train, val = full_train.split_by_shape()
     material_lab = material_colours(full_train, len(D), material_category)
+    np.save(out_dir / "material_lab.npy", material_lab)  # before the heads: a Setting can be exported once trained
     per_material = np.bincount(full_train.material, minlength=len(D))
     metrics: dict = {
         "data_dirs": [str(d) for d in data_dirs],
@@ -189,7 +190,6 @@ def fit_material(
         without = [drop_context(d) for d in (train, val, test)]
         metrics["ablations"] = {"setting3_without_part_context": fit_setting(3, out_dir / "setting3-no-context", *without)}
         log(f"setting 3 without the part context: {json.dumps(metrics['ablations'])}")
-    np.save(out_dir / "material_lab.npy", material_lab)
     metrics["seconds"] = round(time.perf_counter() - started, 1)
     write_json(out_dir / "metrics.json", metrics)
     return metrics

@@ -326,6 +326,25 @@ def _save(model, base_ckpt: dict, config: PairTuneConfig, out_dir: Path, rule: P
     return save_checkpoint(out_dir / "model.pt", payload)
 
 
+def with_base_head(material_run: Path, models_dir: Path | None, out: Path) -> Path:
+    """``models_dir``'s models (linked) with ``material_run``'s Setting 3 head as ``BASE_HEAD``: the pairs' regions
+    are described the way the head the predictors start from reads them (its frame, its backbone size), whatever
+    head ``models_dir`` ships."""
+    from services.models import MODELS_DIR
+    from training.material.head_export import export_head
+
+    source = Path(models_dir or MODELS_DIR).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    for path in source.iterdir():
+        link = out / path.name
+        if path.name.startswith(f"{BASE_HEAD}.") or link.exists() or link.is_symlink():
+            continue
+        link.symlink_to(path)
+    export_head(material_run / "setting3" / "model.pt", out / f"{BASE_HEAD}.onnx", run_dir=material_run,
+                copy_backbone=False, floors=False)
+    return out
+
+
 def finetune_on_pairs(
     material_run: Path,
     out_dir: Path,
@@ -345,7 +364,10 @@ def finetune_on_pairs(
     started = time.perf_counter()
     records = build_benchmark(pair_set.benchmark(), data_dir, log=None)
     log(f"training pairs: {len(records)} in {data_dir} ({time.perf_counter() - started:.0f} s)")
-    data = collect_pair_regions(data_dir, records, models_dir, out_dir / "pair_regions.npz", pair_set, log=log)
+    regions_path = out_dir / "pair_regions.npz"
+    if not regions_path.exists():
+        models_dir = with_base_head(material_run, models_dir, out_dir / "models")
+    data = collect_pair_regions(data_dir, records, models_dir, regions_path, pair_set, log=log)
     log(f"pair regions: {len(data.photo_x)} photo rows, {len(data.projection_x)} projection rows, {len(data.links)} links")
     D, material_category = library_arrays()
     base_checkpoint = material_run / "setting3" / "model.pt"
