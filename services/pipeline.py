@@ -188,6 +188,11 @@ class TransferPipeline:
     def _backbone_name(self, head: str) -> str:
         return self._models[head].sidecar.get("backbone", MATERIAL_BACKBONE)
 
+    @staticmethod
+    def _reads_working_frame(head: OnnxModel) -> bool:
+        """Whether a head reads the shared backbone maps of the FRAME px photo (else it frames the photo itself)."""
+        return head_frame(head) in (None, FRAME) and input_size(head) == BACKBONE_SIZE
+
     @property
     def pose(self) -> OnnxModel:
         self.load_models()
@@ -395,7 +400,7 @@ class TransferPipeline:
         backbone = self.model(self._backbone_name(self.exemplar_predictor))
         maps = backbone_maps(self.model(MATERIAL_BACKBONE), prepared.rgb)  # once: the segmenter's, and the regions'
         # The photo regions read the shared maps unless their head reads its own backbone or frame (finer texture).
-        shared = backbone is self.model(MATERIAL_BACKBONE) and head_frame(head) in (None, FRAME) and input_size(head) == BACKBONE_SIZE
+        shared = backbone is self.model(MATERIAL_BACKBONE) and self._reads_working_frame(head)
         size = translation.segmentation.shape[0]
         labels = [p.label for p in shape.parts]
         segmentation = segment_maps(self.model(segmentation_model_name(shape.category)), maps, resize_mask(prepared.mask, size))
@@ -417,7 +422,7 @@ class TransferPipeline:
                 regions.exemplar_masks + regions.photo_masks + regions.segment_masks,
                 backbone=self.model(self._backbone_name(self.exemplar_companion)), category=shape.category,
                 labels=regions.exemplar_labels + photo_labels + regions.segment_labels,
-                maps=maps if input_size(companion) == BACKBONE_SIZE and head_frame(companion) in (None, FRAME) else None,
+                maps=maps if self._reads_working_frame(companion) else None,
                 photo=prepared,
             )
         n_exemplar, n_photo = len(regions.exemplar), len(regions.photo_parts)
