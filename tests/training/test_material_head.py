@@ -119,6 +119,32 @@ def test_photo_degradation_is_seeded_and_off_at_zero():
     assert not np.array_equal(a, rgb) and {"warmth", "exposure"} <= applied.keys()
 
 
+def test_small_photo_share_and_scale_are_what_training_asks_for():
+    rgb = np.random.default_rng(0).integers(0, 255, (64, 64, 3), dtype=np.uint8)
+    draws = [photo_degrade(rgb, np.random.default_rng(seed), 1.0, (0.5, 0.2))[1] for seed in range(400)]
+    scales = [d["downscale"] for d in draws if "downscale" in d]
+    assert 0.42 < len(scales) / len(draws) < 0.58  # about half the images are small photos
+    assert min(scales) >= 0.2 and max(scales) <= 0.8 and min(scales) < 0.3  # down to the smallest scale asked
+    default = [photo_degrade(rgb, np.random.default_rng(seed))[1] for seed in range(400)]
+    assert all(d.get("downscale", 1.0) >= 0.35 for d in default) and 0.22 < sum("downscale" in d for d in default) / 400 < 0.38
+
+
+def test_coloured_lights_tint_the_two_sides_differently_and_are_off_by_default():
+    grey = np.full((64, 64, 3), 128, np.uint8)
+    plain = photo_degrade(grey, np.random.default_rng(3))
+    assert np.array_equal(plain[0], photo_degrade(grey, np.random.default_rng(3), coloured_lights=0.0)[0])
+    lit, applied = [], []
+    for seed in range(40):
+        out, done = photo_degrade(grey, np.random.default_rng(seed), 1.0, coloured_lights=1.0)
+        lit.append(out.astype(np.float32))
+        applied.append(done.get("coloured_lights", False))
+    assert all(applied)
+    chroma = lambda rgb: rgb.max(-1) - rgb.min(-1)  # grey has none; a coloured light gives it some
+    assert np.median([chroma(x).mean() for x in lit]) > 8
+    corners = [np.abs(x[2, 2] - x[-3, -3]).max() for x in lit]  # the two lights meet across the picture
+    assert np.median(corners) > 8
+
+
 def test_colour_rule_prefers_the_material_of_the_regions_colour():
     material_category = np.array([0, 0, 1])
     material_lab = np.array([[30.0, 20.0, 20.0], [70.0, 0.0, 0.0], [50.0, 0.0, 0.0]])

@@ -10,6 +10,7 @@ import json
 import sys
 
 from tmt.cli_args import positive_int as _positive
+from training.material.photo_aug import SMALL_PHOTOS
 
 
 def _fit_material(args: argparse.Namespace) -> int:
@@ -22,7 +23,11 @@ def _fit_material(args: argparse.Namespace) -> int:
         settings=tuple(args.settings),
         steps=args.steps,
         feature_config=FeatureConfig(
-            copies=args.copies, seed=args.seed, keep_maps=args.keep_maps, frame=args.frame, backbone_size=args.backbone_size
+            copies=args.copies, seed=args.seed, keep_maps=args.keep_maps,
+            frame=args.frame,
+            backbone_size=args.backbone_size,
+            small_photos=tuple(args.small_photos),
+            coloured_lights=args.coloured_lights,
         ),
         workers=args.workers,
         seed=args.seed,
@@ -103,6 +108,17 @@ def add_train_parser(train_subparsers: argparse._SubParsersAction) -> None:
     fit.add_argument("--frame", type=_positive, default=256, help="side of the framed cut-out the regions are read from")
     fit.add_argument(
         "--backbone-size", type=_positive, default=224, help="the backbone's input side (a multiple of 32; 224: the shared file)"
+    )
+    fit.add_argument(
+        "--small-photos",
+        type=float,
+        nargs=2,
+        metavar=("SHARE", "SCALE"),
+        default=list(SMALL_PHOTOS),
+        help="share of training views shrunk and upscaled like a small photo, and the smallest scale (up to 0.8)",
+    )
+    fit.add_argument(
+        "--coloured-lights", type=float, default=0.0, help="share of training views lit by two coloured lights"
     )
     fit.set_defaults(func=_fit_material)
     tune = train_subparsers.add_parser(

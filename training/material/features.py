@@ -29,7 +29,7 @@ from services.segment import separate_background
 from tmt.materials import CATEGORIES
 from tmt.vision.crop import crop_resize
 from tmt.vision.regions import BACKBONE_SIZE, describe_regions, mask_weights, part_context
-from training.material.photo_aug import photo_degrade
+from training.material.photo_aug import SMALL_PHOTOS, photo_degrade
 
 FRAME = 256  # services.pipeline.FRAME: the default frame
 REGION_SIZE = 128  # the translation network's size, where the pipeline's regions live
@@ -51,6 +51,12 @@ class FeatureConfig:
     # gone (docs/ablations.md, session 21).
     frame: int = FRAME
     backbone_size: int = BACKBONE_SIZE
+    # Most real photos users send are small (a web image's object is often 100-250 px wide), so the 512 px frame
+    # meets them upscaled 2-5x; the share of training views shrunk first, and the smallest scale (photo_aug).
+    small_photos: tuple[float, float] = SMALL_PHOTOS
+    # Share of training views lit by two coloured lights (photo_aug.coloured_light): the category should not
+    # follow the light's colour.
+    coloured_lights: float = 0.0
     seed: int = 0
 
 
@@ -79,10 +85,13 @@ def label_paths(assignment: dict) -> dict[int, str]:
     return {int(part["label_id"]): part["label"] for part in assignment.values()}
 
 
-def photo_like_view(rgb, alpha, true_mask, rng, degrade: float, separate_share: float, frame: int = FRAME) -> PreparedPhoto:
+def photo_like_view(
+    rgb, alpha, true_mask, rng, degrade: float, separate_share: float, frame: int = FRAME, small=SMALL_PHOTOS,
+    coloured_lights: float = 0.0,
+) -> PreparedPhoto:
     """A view as the service would get it as a photo: degraded like a camera's, cut out with its alpha, its true
     mask or, for ``separate_share`` of the views over a background, the service's colour separation; framed."""
-    rgb, _ = photo_degrade(rgb, rng, degrade)
+    rgb, _ = photo_degrade(rgb, rng, degrade, small, coloured_lights)
     mask = true_mask if alpha is None else alpha > 127
     if alpha is None and rng.random() < separate_share:
         estimated = separate_background(rgb)
@@ -94,7 +103,10 @@ def photo_like_view(rgb, alpha, true_mask, rng, degrade: float, separate_share: 
 def view_regions(rgb, alpha, label, true_mask, label_material, rng, config: FeatureConfig):
     """One degraded copy of a view -> (framed RGB at ``config.frame``, its object mask, (R, 128, 128) masks,
     material ids, kinds, label ids)."""
-    prepared = photo_like_view(rgb, alpha, true_mask, rng, config.degrade, config.separate_share, config.frame)
+    prepared = photo_like_view(
+        rgb, alpha, true_mask, rng, config.degrade, config.separate_share, config.frame, tuple(config.small_photos),
+        config.coloured_lights,
+    )
     labels = crop_resize(label, prepared.box, REGION_SIZE, nearest=True)
     small_mask = cv2.resize(prepared.mask.astype(np.uint8), (REGION_SIZE,) * 2, interpolation=cv2.INTER_NEAREST) > 0
     labels = np.where(small_mask, labels, 0)

@@ -35,6 +35,7 @@ from training.material.head import (
     predict_logits,
     train_ensemble,
 )
+from training.material.photo_aug import SMALL_PHOTOS
 
 BETAS = (0.25, 0.5, 1.0)
 SIGMAS = (None, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0)
@@ -139,7 +140,9 @@ def fit_material(
     if not backbone.exists():
         export_backbone(backbone)
     paths = {}
-    for split, config in (("train", feature_config), ("test", replace(feature_config, copies=1, seed=seed + 1))):
+    # The test regions keep the default camera, so runs trained on other small-photo mixes score the same regions.
+    test_config = replace(feature_config, copies=1, seed=seed + 1, small_photos=SMALL_PHOTOS, coloured_lights=0.0)
+    for split, config in (("train", feature_config), ("test", test_config)):
         paths[split] = build_features(data_dirs, split, backbone, out_dir / f"features_{split}.npz", config, workers=workers, log=log)
     D, material_category = library_arrays()
     full_train, test = FeatureSet.load(paths["train"]), FeatureSet.load(paths["test"])
@@ -151,6 +154,8 @@ def fit_material(
         "data_dirs": [str(d) for d in data_dirs],
         "frame": feature_config.frame,
         "backbone_size": feature_config.backbone_size,
+        "small_photos": list(feature_config.small_photos),
+        "coloured_lights": feature_config.coloured_lights,
         "regions": {"train": len(train), "validation": len(val), "test": len(test)},
         "regions_per_material": {
             "min": int(per_material.min()),

@@ -20,8 +20,39 @@ def _to_srgb(x: np.ndarray) -> np.ndarray:
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
 
 
-def photo_degrade(rgb: np.ndarray, rng: np.random.Generator, strength: float = 1.0) -> tuple[np.ndarray, dict]:
-    """(h, w, 3) uint8 -> a degraded copy and what was applied. ``strength`` 0 returns the input."""
+SMALL_PHOTOS = (0.3, 0.35)  # (share of images, smallest scale): a small photo, upscaled, scaled to between it and 0.8
+
+
+CAST_SATURATION = 0.6  # the strongest coloured light's gain spread: (1 - 0.6) to (1 + 0.6) across channels
+
+
+def _light_gain(rng: np.random.Generator) -> np.ndarray:
+    """A coloured light's per-channel gain: a random hue, saturation up to CAST_SATURATION, mean 1."""
+    hue, saturation = rng.uniform(0, 2 * np.pi), rng.uniform(0.15, CAST_SATURATION)
+    gain = 1.0 + saturation * np.cos(hue - np.array([0.0, 2.0, 4.0]) * np.pi / 3.0)
+    return (gain / gain.mean()).astype(np.float32)
+
+
+def coloured_light(x: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Linear (h, w, 3) light under two coloured lights from either side: gains blended along a random direction,
+    as a lamp of one colour and a window of another would tint a room (not a global white-balance shift)."""
+    h, w = x.shape[:2]
+    angle, steepness = rng.uniform(0, 2 * np.pi), rng.uniform(0.5, 3.0)  # steep: the change falls on the object
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    t = steepness * (np.cos(angle) * (xx / max(w - 1, 1) - 0.5) + np.sin(angle) * (yy / max(h - 1, 1) - 0.5)) + 0.5
+    t = np.clip(t, 0, 1)[..., None]
+    return x * ((1 - t) * _light_gain(rng) + t * _light_gain(rng))
+
+
+def photo_degrade(
+    rgb: np.ndarray,
+    rng: np.random.Generator,
+    strength: float = 1.0,
+    small: tuple[float, float] = SMALL_PHOTOS,
+    coloured_lights: float = 0.0,
+) -> tuple[np.ndarray, dict]:
+    """(h, w, 3) uint8 -> a degraded copy and what was applied. ``strength`` 0 returns the input.
+    ``coloured_lights``: the share of images lit by two coloured lights (``coloured_light``)."""
     if strength <= 0:
         return rgb, {}
     s = strength
@@ -32,13 +63,16 @@ def photo_degrade(rgb: np.ndarray, rng: np.random.Generator, strength: float = 1
     exposure = float(2.0 ** (rng.uniform(-0.7, 0.5) * s))
     x = x * gains * exposure
     applied = {"warmth": round(float(warmth), 3), "exposure": round(exposure, 3)}
+    if coloured_lights > 0 and rng.random() < coloured_lights:  # no draw when off: the default stream is unchanged
+        x = coloured_light(x, rng)
+        applied["coloured_lights"] = True
     out = _to_srgb(x)
     contrast = 1.0 + rng.uniform(-0.15, 0.15) * s
     out = np.clip((out - 0.5) * contrast + 0.5, 0, 1)
     out = (out * 255.0 + 0.5).astype(np.uint8)
     h, w = out.shape[:2]
-    if rng.random() < 0.3 * s:  # a small photo, upscaled
-        factor = rng.uniform(0.35, 0.8)
+    if rng.random() < small[0] * s:  # a small photo, upscaled
+        factor = rng.uniform(small[1], 0.8)
         small = cv2.resize(out, (max(8, int(w * factor)), max(8, int(h * factor))), interpolation=cv2.INTER_AREA)
         out = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
         applied["downscale"] = round(float(factor), 3)
