@@ -23,7 +23,9 @@ def _fit_material(args: argparse.Namespace) -> int:
         settings=tuple(args.settings),
         steps=args.steps,
         feature_config=FeatureConfig(
-            copies=args.copies, seed=args.seed, keep_maps=args.keep_maps,
+            copies=args.copies,
+            seed=args.seed,
+            keep_maps=args.keep_maps,
             frame=args.frame,
             backbone_size=args.backbone_size,
             small_photos=tuple(args.small_photos),

@@ -104,7 +104,7 @@ def view_regions(rgb, alpha, label, true_mask, label_material, rng, config: Feat
     """One degraded copy of a view -> (framed RGB at ``config.frame``, its object mask, (R, 128, 128) masks,
     material ids, kinds, label ids)."""
     prepared = photo_like_view(
-        rgb, alpha, true_mask, rng, config.degrade, config.separate_share, config.frame, tuple(config.small_photos),
+        rgb, alpha, true_mask, rng, config.degrade, config.separate_share, config.frame, config.small_photos,
         config.coloured_lights,
     )
     labels = crop_resize(label, prepared.box, REGION_SIZE, nearest=True)

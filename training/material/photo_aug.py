@@ -21,8 +21,6 @@ def _to_srgb(x: np.ndarray) -> np.ndarray:
 
 
 SMALL_PHOTOS = (0.3, 0.35)  # (share of images, smallest scale): a small photo, upscaled, scaled to between it and 0.8
-
-
 CAST_SATURATION = 0.6  # the strongest coloured light's gain spread: (1 - 0.6) to (1 + 0.6) across channels
 
 
@@ -73,8 +71,8 @@ def photo_degrade(
     h, w = out.shape[:2]
     if rng.random() < small[0] * s:  # a small photo, upscaled
         factor = rng.uniform(small[1], 0.8)
-        small = cv2.resize(out, (max(8, int(w * factor)), max(8, int(h * factor))), interpolation=cv2.INTER_AREA)
-        out = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
+        shrunk = cv2.resize(out, (max(8, int(w * factor)), max(8, int(h * factor))), interpolation=cv2.INTER_AREA)
+        out = cv2.resize(shrunk, (w, h), interpolation=cv2.INTER_LINEAR)
         applied["downscale"] = round(float(factor), 3)
     if rng.random() < 0.4 * s:
         sigma = float(rng.uniform(0.3, 1.2))
