@@ -8,7 +8,9 @@ for the segmentation, the rest split by ``PHOTO_SHARE``). Where the region at th
 photo reading, the projection pair (Ô_c, O_s) votes beside it (``LONE_POSE_PROJECTION``). A part no photo
 reading has takes the prediction made on the projection pair. A part hidden in the projection as well inherits from
 a visible part with the same label, else the same material group (legs with legs, frame with frame),
-else the whole object's mean, so every part gets a material.
+else the whole object's mean, so every part gets a material. Last, a part keeps only the material categories
+its group can have in the world the networks learnt, where real furniture agrees (``WORLD_SUPPORT``: legs are
+never fabric, casters never wood, a mattress is cloth) and its readings give those any weight.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tmt.data.assign import material_group
+from tmt.data.assign import MATERIAL_CATEGORIES, category_support, material_group
 
 EXEMPLAR_PAIR = "exemplar_pair"
 PROJECTION_PAIR = "projection_pair"
@@ -35,6 +37,13 @@ SEGMENT_SHARE = 0.67
 # Measured on tmt eval and tmt eval --real (docs/ablations.md, session 20): neutral there (Cat-acc -0.09, real pool
 # -1 group, look-alike +-1), and GlamVelvetSofa's legs and feet come back metal from 10 of its 18 real photos' parts, not 6.
 LONE_POSE_PROJECTION = 1.0
+# Keep a part's probabilities to the categories its material group takes in the training world
+# (``tmt.data.assign.category_support``), in the parts of an object where that holds of real furniture too: a
+# chair's base (legs, casters, glides), a table, a bed's sleep area. The head sees the group but was trained with a
+# quarter of the groups swapped (context noise), so legs read on the wrong pixels (a sofa's body at the pose) came
+# back fabric. Backs, seats and arms are left free: PartNet labels a part's structure, and a back built of frame
+# bars may still be covered in the photo's upholstery (measured in docs/ablations.md, session 23).
+WORLD_SUPPORT = {"chair": ("chair/chair_base",), "table": ("table",), "bed": ("bed/bed_unit/bed_sleep_area",)}
 
 
 @dataclass
@@ -61,6 +70,19 @@ def _weighted(regions: list[RegionPrediction]) -> np.ndarray:
     areas = np.array([r.area for r in regions], dtype=np.float64)
     probs = np.stack([r.probs for r in regions])  # (R, M)
     return (probs * areas[:, None]).sum(0) / areas.sum()
+
+
+def _within_support(probs: np.ndarray, category: str, label: str, material_category: np.ndarray | None) -> np.ndarray:
+    """``probs`` with the materials of categories the label's group never has set to zero and the rest scaled
+    to the same total; unchanged when those hold (almost) nothing, so a part is never left without a material.
+    ``material_category`` indexes ``MATERIAL_CATEGORIES`` (the heads' sidecars list them in that order)."""
+    if material_category is None or not label.startswith(WORLD_SUPPORT.get(category, ())):
+        return probs
+    allowed = [MATERIAL_CATEGORIES.index(c) for c in category_support(category, material_group(category, label))]
+    kept = np.where(np.isin(material_category, allowed), probs, 0.0)
+    if kept.sum() <= 1e-6 * probs.sum():
+        return probs
+    return kept * (probs.sum() / kept.sum())
 
 
 def _best_material(probs: np.ndarray, material_category: np.ndarray | None) -> int:
@@ -154,6 +176,7 @@ def assign_parts(
         donor = inherited.get(index)
         entry = chosen[index] or (chosen[donor] if donor is not None else fallback)
         probs, source = entry
+        probs = _within_support(probs, category, label, material_category)
         best = _best_material(probs, material_category)
         ranked = [m for m in np.argsort(-probs, kind="stable")[: top_k + 1] if m != best][:top_k]
         out.append(

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tmt.data.assign import MATERIAL_CATEGORIES, assign_materials, material_group
+from tmt.data.assign import MATERIAL_CATEGORIES, assign_materials, category_support, material_group
 from tmt.data.build import BuildConfig, build_dataset
 from tmt.labels import vocabulary
 
@@ -80,6 +80,22 @@ def test_grouped_assignment_shares_materials(library):
         assert len(set(mats[:4])) == 1  # all legs share one material
         assert library.specs[mats[4]].category in MATERIAL_CATEGORIES
     assert material_group("bed", "bed/bed_unit/bed_sleep_area/pillow") == "pillow"
+
+
+@pytest.mark.parametrize("category", ["chair", "table", "bed"])
+def test_each_group_draws_exactly_the_categories_its_support_names(category, library):
+    """The service trusts ``category_support`` to say what the world never does (legs are never fabric): over many
+    draws on every leaf label, each group's materials fall in its support and cover all of it."""
+    leaves = list(vocabulary(category).leaves)
+    rng = np.random.default_rng(1)
+    drawn: dict[str, set[str]] = {}
+    for _ in range(300):
+        labels = list(rng.choice(leaves, size=6, replace=False))
+        for label, material in zip(labels, assign_materials(category, labels, library, rng)):
+            drawn.setdefault(material_group(category, label), set()).add(library.specs[material].category)
+    assert drawn and all(drawn[g] == set(category_support(category, g)) for g in drawn), drawn
+    assert category_support("chair", "frame") == ("wood", "metal", "plastic")
+    assert category_support("bed", "mattress") == ("fabric",)
 
 
 def test_cli_refuses_a_mismatched_resume(small_build):

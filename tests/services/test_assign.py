@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from services.assign import (
     EXEMPLAR_PAIR,
@@ -30,7 +31,7 @@ def test_a_part_takes_its_most_probable_category_then_that_categorys_best_materi
     parts = [("leg_0", LEG), ("seat", SEAT)]
     legs, seat = assign_parts("chair", parts, regions, {}, top_k=3, material_category=CATEGORY)
     assert legs.material_id == 2 and CATEGORY[legs.material_id] == WOOD and legs.source == EXEMPLAR_PAIR
-    assert legs.confidence == 0.16
+    assert legs.confidence == pytest.approx(0.16 / 0.9)  # the 0.1 on fabric dropped: legs are never fabric
     assert [m for m, _ in legs.alternatives] == [4, 0, 1]  # the others, most probable first, the chosen left out
     assert seat.material_id == 5
     # Without the categories the single most probable material wins: the cast iron.
@@ -78,6 +79,24 @@ def test_a_label_only_the_region_at_the_pose_reads_also_hears_the_projection_pai
     projection = {0: [RegionPrediction(_onto(5, 0.9), 300)], 1: [RegionPrediction(_onto(4, 0.9), 30)]}
     seat, leg = assign_parts("chair", parts, {}, projection, photo_regions=at_pose, material_category=CATEGORY)
     assert seat.material_id == 5 and leg.material_id == 4 and leg.source == PHOTO_PROJECTION
-    translated = {LEG: [RegionPrediction(_onto(5, 0.6), 30)]}
+    translated = {LEG: [RegionPrediction(_onto(0, 0.6), 30)]}
     leg = assign_parts("chair", parts, translated, projection, photo_regions=at_pose, material_category=CATEGORY)[1]
-    assert leg.material_id == 5 and leg.source == EXEMPLAR_PAIR
+    blend = (_onto(0, 0.6) + _onto(5, 0.45)) / 2  # P̂_s and the region at the pose, equal shares; no metal vote
+    blend[5] = 0.0  # and legs are never fabric (the next test)
+    assert leg.material_id == 0 and leg.source == EXEMPLAR_PAIR
+    assert leg.confidence == pytest.approx(blend[0] / blend.sum())
+
+
+def test_legs_read_on_the_cushion_keep_to_what_legs_are_made_of_and_the_seat_does_not():
+    """The same reading, 0.6 fabric and 0.3 cast iron, makes a seat fabric and a leg cast iron: in the world the
+    networks learnt (and in real furniture) a chair's base is never fabric, while a seat may be anything it looks."""
+    reading = np.array([0.0, 0.05, 0.0, 0.05, 0.3, 0.6])
+    parts = [("leg_0", LEG), ("seat", SEAT)]
+    regions = {LEG: [RegionPrediction(reading, 40)], SEAT: [RegionPrediction(reading, 400)]}
+    leg, seat = assign_parts("chair", parts, regions, {}, material_category=CATEGORY)
+    assert seat.material_id == 5 and seat.confidence == pytest.approx(0.6)
+    assert leg.material_id == 4 and leg.confidence == pytest.approx(0.75)  # 0.3 of the 0.4 left
+    assert 5 not in [m for m, p in leg.alternatives if p > 0]
+    # A reading with nothing but fabric is kept as it is: every part still gets a material.
+    only_fabric = {LEG: [RegionPrediction(np.eye(6)[5], 40)]}
+    assert assign_parts("chair", parts[:1], only_fabric, {}, material_category=CATEGORY)[0].material_id == 5

@@ -83,6 +83,15 @@ def material_group(category: str, label: str) -> str:
     return "frame"
 
 
+def category_support(category: str, group: str) -> tuple[str, ...]:
+    """The material categories a group's parts can take in this world: those its own prior gives and, where
+    the group can share another group's material (``_MERGES``), that group's. Padded parts add none: the
+    groups that hold them (upholstery, headboard, pillow) already allow fabric and leather."""
+    priors = _CATEGORY_PRIORS[category]
+    groups = [group] + [target for source, target, _ in _MERGES[category] if source == group]
+    return tuple(c for k, c in enumerate(MATERIAL_CATEGORIES) if any(priors[g][k] > 0 for g in groups))
+
+
 def is_padded(part_name: str) -> bool:
     """The generator names its padded parts ``..._cushion`` (``tmt.shapes.families``)."""
     return "cushion" in part_name
