@@ -64,9 +64,25 @@ def test_published_and_compressed_sofa_give_the_same_parts_and_materials(pipelin
     assert by_name["GlamVelvetSofa_legs"]["label_source"] == "name"
     assert by_name["GlamVelvetSofa_fabric"]["label_source"] == "geometry"
     assert by_name["GlamVelvetSofa_fabric"]["category"] == "fabric"
+    assert by_name["GlamVelvetSofa_legs"]["category"] == by_name["GlamVelvetSofa_feet"]["category"] == "metal"
     # The product photo of the same sofa (a studio room, a striped rug): its velvet comes back fabric as well.
     product = _transfer(pipeline, tmp_path, "velvet_sofa_pink_product.jpg", published)
     assert {p["name"]: p for p in product["parts"]}["GlamVelvetSofa_fabric"]["category"] == "fabric"
     # Draco quantises positions: the materials may differ where a score is close, most must not.
     same = np.mean([p["material_id"] == q["material_id"] for p, q in zip(a["parts"], b["parts"])])
     assert same >= 2 / 3
+
+
+def test_sofa_without_names_or_category_from_a_real_photo(pipeline, tmp_path):
+    """The pink velvet sofa on thin dark legs, photographed in a room: the nameless GlamVelvetSofa's parts are
+    labelled from their geometry, its velvet comes back fabric of the photo's colour, its legs and feet metal."""
+    anonymous = without_names(SHAPES / "GlamVelvetSofa.glb", tmp_path / "GlamVelvetSofa.glb")
+    report = _transfer(pipeline, tmp_path, "velvet_sofa_pink_customer.jpg", anonymous)
+    assert report["category"] == "chair" and report["category_source"] == "geometry"
+    names = [p.name for p in read_glb(SHAPES / "GlamVelvetSofa.glb", category="chair").parts]  # in file order
+    parts = dict(zip(names, report["parts"]))
+    assert all(p["label_source"] == "geometry" for p in report["parts"])
+    fabric = parts["GlamVelvetSofa_fabric"]
+    assert material_group("chair", fabric["label"]) == "upholstery"
+    assert fabric["category"] == "fabric" and fabric["colour_error"] < 12
+    assert parts["GlamVelvetSofa_legs"]["category"] == parts["GlamVelvetSofa_feet"]["category"] == "metal"
