@@ -34,19 +34,27 @@ def _transfer(pipeline, tmp_path, photo: str, shape_path):
     return result.report
 
 
+def _nameless_upholstery_of_the_photo(pipeline, tmp_path, photo: str, model: str) -> dict:
+    """``model`` with every name removed, dressed from ``photo`` without a category: the category and every label
+    come from the geometry, and ``<model>_fabric`` is upholstery in fabric of the photo's colour. The report's
+    parts by their published names."""
+    anonymous = without_names(SHAPES / f"{model}.glb", tmp_path / f"{model}.glb")
+    report = _transfer(pipeline, tmp_path, photo, anonymous)
+    assert report["category"] == "chair" and report["category_source"] == "geometry"
+    names = [p.name for p in read_glb(SHAPES / f"{model}.glb", category="chair").parts]  # in file order
+    parts = dict(zip(names, report["parts"]))
+    assert all(p["label_source"] == "geometry" for p in report["parts"])
+    fabric = parts[f"{model}_fabric"]
+    assert material_group("chair", fabric["label"]) == "upholstery"
+    assert fabric["category"] == "fabric" and fabric["colour_error"] < 12
+    return parts
+
+
 def test_sheen_chair_without_names_or_category_from_a_real_photo(pipeline, tmp_path):
     """Teal velvet slipper chair with wooden legs: every part labelled from its geometry, the upholstery
     comes back fabric of the photo's colour, the legs wood."""
-    anonymous = without_names(SHAPES / "SheenChair.glb", tmp_path / "SheenChair.glb")
-    report = _transfer(pipeline, tmp_path, "wayfair_slipper_chair_teal.jpg", anonymous)
-    assert report["category"] == "chair" and report["category_source"] == "geometry"
-    names = [p.name for p in read_glb(SHAPES / "SheenChair.glb", category="chair").parts]  # in file order
-    parts = dict(zip(names, report["parts"]))
-    assert all(p["label_source"] == "geometry" for p in report["parts"])
-    fabric, wood = parts["SheenChair_fabric"], parts["SheenChair_wood"]
-    assert material_group("chair", fabric["label"]) == "upholstery"
-    assert fabric["category"] == "fabric" and fabric["colour_error"] < 12
-    assert wood["category"] == "wood"
+    parts = _nameless_upholstery_of_the_photo(pipeline, tmp_path, "wayfair_slipper_chair_teal.jpg", "SheenChair")
+    assert parts["SheenChair_wood"]["category"] == "wood"
 
 
 def test_published_and_compressed_sofa_give_the_same_parts_and_materials(pipeline, tmp_path):
@@ -76,13 +84,5 @@ def test_published_and_compressed_sofa_give_the_same_parts_and_materials(pipelin
 def test_sofa_without_names_or_category_from_a_real_photo(pipeline, tmp_path):
     """The pink velvet sofa on thin dark legs, photographed in a room: the nameless GlamVelvetSofa's parts are
     labelled from their geometry, its velvet comes back fabric of the photo's colour, its legs and feet metal."""
-    anonymous = without_names(SHAPES / "GlamVelvetSofa.glb", tmp_path / "GlamVelvetSofa.glb")
-    report = _transfer(pipeline, tmp_path, "velvet_sofa_pink_customer.jpg", anonymous)
-    assert report["category"] == "chair" and report["category_source"] == "geometry"
-    names = [p.name for p in read_glb(SHAPES / "GlamVelvetSofa.glb", category="chair").parts]  # in file order
-    parts = dict(zip(names, report["parts"]))
-    assert all(p["label_source"] == "geometry" for p in report["parts"])
-    fabric = parts["GlamVelvetSofa_fabric"]
-    assert material_group("chair", fabric["label"]) == "upholstery"
-    assert fabric["category"] == "fabric" and fabric["colour_error"] < 12
+    parts = _nameless_upholstery_of_the_photo(pipeline, tmp_path, "velvet_sofa_pink_customer.jpg", "GlamVelvetSofa")
     assert parts["GlamVelvetSofa_legs"]["category"] == parts["GlamVelvetSofa_feet"]["category"] == "metal"
