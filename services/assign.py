@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tmt.data.assign import MATERIAL_CATEGORIES, category_support, material_group
+from tmt.data.assign import MATERIAL_CATEGORIES, category_support, is_padded, material_group, padded_support
 
 EXEMPLAR_PAIR = "exemplar_pair"
 PROJECTION_PAIR = "projection_pair"
@@ -44,6 +44,8 @@ LONE_POSE_PROJECTION = 1.0
 # back fabric. Backs, seats and arms are left free: PartNet labels a part's structure, and a back built of frame
 # bars may still be covered in the photo's upholstery (measured in docs/ablations.md, session 23).
 WORLD_SUPPORT = {"chair": ("chair/chair_base",), "table": ("table",), "bed": ("bed/bed_unit/bed_sleep_area",)}
+# A part named a cushion is upholstered whatever its label: fabric or leather, as every padded part of the world.
+PADDED_SUPPORT = True
 
 
 @dataclass
@@ -72,13 +74,23 @@ def _weighted(regions: list[RegionPrediction]) -> np.ndarray:
     return (probs * areas[:, None]).sum(0) / areas.sum()
 
 
-def _within_support(probs: np.ndarray, category: str, label: str, material_category: np.ndarray | None) -> np.ndarray:
-    """``probs`` with the materials of categories the label's group never has set to zero and the rest scaled
-    to the same total; unchanged when those hold (almost) nothing, so a part is never left without a material.
-    ``material_category`` indexes ``MATERIAL_CATEGORIES`` (the heads' sidecars list them in that order)."""
-    if material_category is None or not label.startswith(WORLD_SUPPORT.get(category, ())):
+def _within_support(
+    probs: np.ndarray, category: str, name: str, label: str, material_category: np.ndarray | None
+) -> np.ndarray:
+    """``probs`` with the materials of categories the part never has set to zero and the rest scaled to the same
+    total; unchanged when those hold (almost) nothing, so a part is never left without a material. A cushion (by
+    its name, as the generator names its padded parts) is fabric or leather wherever it sits; other parts keep to
+    their group's categories under ``WORLD_SUPPORT``. ``material_category`` indexes ``MATERIAL_CATEGORIES`` (the
+    heads' sidecars list them in that order)."""
+    if material_category is None:
         return probs
-    allowed = [MATERIAL_CATEGORIES.index(c) for c in category_support(category, material_group(category, label))]
+    if PADDED_SUPPORT and is_padded(name.lower()):
+        support = padded_support()
+    elif label.startswith(WORLD_SUPPORT.get(category, ())):
+        support = category_support(category, material_group(category, label))
+    else:
+        return probs
+    allowed = [MATERIAL_CATEGORIES.index(c) for c in support]
     kept = np.where(np.isin(material_category, allowed), probs, 0.0)
     if kept.sum() <= 1e-6 * probs.sum():
         return probs
@@ -176,7 +188,7 @@ def assign_parts(
         donor = inherited.get(index)
         entry = chosen[index] or (chosen[donor] if donor is not None else fallback)
         probs, source = entry
-        probs = _within_support(probs, category, label, material_category)
+        probs = _within_support(probs, category, name, label, material_category)
         best = _best_material(probs, material_category)
         ranked = [m for m in np.argsort(-probs, kind="stable")[: top_k + 1] if m != best][:top_k]
         out.append(

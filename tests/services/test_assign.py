@@ -100,3 +100,16 @@ def test_legs_read_on_the_cushion_keep_to_what_legs_are_made_of_and_the_seat_doe
     # A reading with nothing but fabric is kept as it is: every part still gets a material.
     only_fabric = {LEG: [RegionPrediction(np.eye(6)[5], 40)]}
     assert assign_parts("chair", parts[:1], only_fabric, {}, material_category=CATEGORY)[0].material_id == 5
+
+
+def test_a_cushion_is_fabric_or_leather_whatever_its_label():
+    """A part named a cushion is upholstered, even under a frame label (a sofa's seat base cushion): the same
+    wood-leaning reading makes a bare frame part wood and the cushion its best fabric or leather."""
+    reading = np.array([0.2, 0.2, 0.15, 0.05, 0.15, 0.25])  # woods 0.6, cast iron 0.15, fabric 0.25
+    frame = "chair/chair_base/regular_leg_base/bar_stretcher"
+    regions = {frame: [RegionPrediction(reading, 100)]}
+    bare, cushion = assign_parts(
+        "chair", [("stretcher", frame), ("seat_base_cushion", frame)], regions, {}, material_category=CATEGORY
+    )
+    assert CATEGORY[bare.material_id] == WOOD
+    assert cushion.material_id == 5 and cushion.confidence == pytest.approx(1.0)
