@@ -53,6 +53,20 @@ def test_label_render_is_pixel_exact_and_matches_depth(renderer):
     assert 1.2 < near < far < 3.5  # metres, around the camera distance
 
 
+def test_where_two_parts_coincide_the_first_listed_shows_every_time(renderer):
+    """Two panels in one plane (a cushion flush with its frame): the depth test keeps whichever is drawn first,
+    so the draw order must be the parts' order, not the object ids', or a label map (and the materials read
+    on it) changes from one call to the next."""
+    camera = Camera(0.0, 0.0, 3.0, 40.0, (0.0, 0.3, 0.0))
+    for first, second in ((5, 9), (9, 5), (5, 9), (9, 5), (5, 9), (9, 5)):
+        renderer.set_shape([  # fresh meshes each time: new ids, a fresh scene
+            RenderPart("a", first, _box((0.6, 0.6, 0.1), (0, 0.3, 0.0))),
+            RenderPart("b", second, _box((0.6, 0.6, 0.1), (0, 0.3, 0.0))),
+        ])
+        labels = renderer.render_labels(camera)
+        assert set(np.unique(labels).tolist()) == {0, first}
+
+
 def test_mirrored_pose_mirrors_a_symmetric_scene(renderer):
     parts = [
         RenderPart("left", 7, _box((0.2, 0.6, 0.2), (-0.3, 0.3, 0))),

@@ -63,6 +63,28 @@ def _metric_uv_mesh(mesh: trimesh.Trimesh, tile_size_m: float) -> trimesh.Trimes
     return copy
 
 
+class DrawOrderScene(pyrender.Scene):
+    """A scene that hands its mesh nodes to the renderer in the order they were added.
+
+    pyrender draws the nodes of a set, sorted by their origins' distance to the camera; our parts all sit at
+    the origin, so the order was the set's, which follows object ids. Where two parts' surfaces coincide (a
+    cushion flush with the frame under it) the depth test keeps the first drawn, so the same shape from the same
+    camera gave another label map call to call, and the materials read on it changed with it.
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        self._added: dict[pyrender.Node, int] = {}
+        super().__init__(*args, **kwargs)
+
+    @property
+    def mesh_nodes(self) -> list[pyrender.Node]:
+        return sorted(self._mesh_nodes, key=self._added.__getitem__)
+
+    def add_node(self, node: pyrender.Node, parent_node: pyrender.Node | None = None) -> None:
+        self._added.setdefault(node, len(self._added))
+        super().add_node(node, parent_node)
+
+
 _GL: pyrender.OffscreenRenderer | None = None
 GL_LOCK = threading.RLock()
 
@@ -151,7 +173,7 @@ class ShapeRenderer:
             return
         self._shape_key = key
         self._shape_meshes = [p.mesh for p in parts]  # held, so the ids in the key stay theirs
-        self._scene = pyrender.Scene(bg_color=(0.0, 0.0, 0.0, 0.0), ambient_light=(0.3, 0.3, 0.3))
+        self._scene = DrawOrderScene(bg_color=(0.0, 0.0, 0.0, 0.0), ambient_light=(0.3, 0.3, 0.3))
         self._materials = {}
         self._part_nodes = []
         for part in parts:
