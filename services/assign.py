@@ -19,7 +19,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tmt.data.assign import MATERIAL_CATEGORIES, category_support, is_padded, material_group, padded_support
+from tmt.data.assign import (
+    MATERIAL_CATEGORIES,
+    PADDED_CATEGORIES,
+    category_support,
+    is_padded,
+    material_group,
+)
 
 EXEMPLAR_PAIR = "exemplar_pair"
 PROJECTION_PAIR = "projection_pair"
@@ -84,8 +90,8 @@ def _within_support(
     heads' sidecars list them in that order)."""
     if material_category is None:
         return probs
-    if PADDED_SUPPORT and is_padded(name.lower()):
-        support = padded_support()
+    if PADDED_SUPPORT and is_padded(name):
+        support = PADDED_CATEGORIES
     elif label.startswith(WORLD_SUPPORT.get(category, ())):
         support = category_support(category, material_group(category, label))
     else:

@@ -92,14 +92,13 @@ def category_support(category: str, group: str) -> tuple[str, ...]:
     return tuple(c for k, c in enumerate(MATERIAL_CATEGORIES) if any(priors[g][k] > 0 for g in groups))
 
 
-def padded_support() -> tuple[str, ...]:
-    """The categories a padded part (and every part of its group) takes in this world: fabric or leather."""
-    return tuple(c for c, p in zip(MATERIAL_CATEGORIES, _PADDED_PRIOR) if p > 0)
+# The categories a padded part (and every part of its group) takes in this world: fabric or leather.
+PADDED_CATEGORIES = tuple(c for c, p in zip(MATERIAL_CATEGORIES, _PADDED_PRIOR) if p > 0)
 
 
 def is_padded(part_name: str) -> bool:
-    """The generator names its padded parts ``..._cushion`` (``tmt.shapes.families``)."""
-    return "cushion" in part_name
+    """The generator names its padded parts ``..._cushion`` (``tmt.shapes.families``); files may say ``Cushion``."""
+    return "cushion" in part_name.lower()
 
 
 def assign_materials(

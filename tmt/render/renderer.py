@@ -9,6 +9,7 @@ cost hundreds of milliseconds, a render tens. Sharing is also a necessity: pyren
 from __future__ import annotations
 
 import atexit
+import itertools
 import threading
 from dataclasses import dataclass
 from typing import Self
@@ -73,7 +74,8 @@ class DrawOrderScene(pyrender.Scene):
     """
 
     def __init__(self, *args, **kwargs) -> None:
-        self._added: dict[pyrender.Node, int] = {}
+        self._added: dict[pyrender.Node, int] = {}  # mesh nodes only: cameras and lights come and go every render
+        self._count = itertools.count()
         super().__init__(*args, **kwargs)
 
     @property
@@ -81,7 +83,8 @@ class DrawOrderScene(pyrender.Scene):
         return sorted(self._mesh_nodes, key=self._added.__getitem__)
 
     def add_node(self, node: pyrender.Node, parent_node: pyrender.Node | None = None) -> None:
-        self._added.setdefault(node, len(self._added))
+        if node.mesh is not None:
+            self._added.setdefault(node, next(self._count))
         super().add_node(node, parent_node)
 
 
