@@ -280,3 +280,19 @@ def test_every_committed_image_names_its_source_and_licence_beside_it(folder):
         row = next((line for line in sources.splitlines() if f"`{name}`" in line), None)
         assert row is not None, f"{folder}/{name} is not in {folder}/SOURCES.md"
         assert any(licence in row for licence in ("CC0", "CC-BY", "CC BY", "public domain")), row
+
+
+def test_the_gallery_shows_every_photo_and_one_render_of_each_asset():
+    from tmt.eval.real import Transfer
+    from tmt.eval.real_report import gallery_rows
+
+    def transfers(image, entry, kind):
+        return [Transfer({"image": image, "entry": entry, "kind": kind}, np.zeros((2, 2, 3), np.uint8), None)] * 2
+
+    listed = transfers("photos/a.jpg", 0, "photo") + transfers("photos/b.jpg", 1, "photo")
+    for entry, asset in ((2, "chair"), (3, "sofa")):
+        for k in range(5):
+            listed += transfers(f"renders/{asset}_{k}.jpg", entry, "asset")
+    rows = gallery_rows(listed)
+    assert [row[0].record["image"] for row in rows] == ["photos/a.jpg", "photos/b.jpg", "renders/chair_0.jpg", "renders/sofa_0.jpg"]
+    assert all(len(row) == 2 for row in rows)  # both shapes of each image

@@ -111,7 +111,8 @@ def section(real: dict) -> list[str]:
         *_table(real, refused_row=True),
         (
             "Per row: the photo (framed, as the networks see it) | the result on each shape from the photo's view | "
-            "each group's label and the predicted category per shape (with CIEDE2000)."
+            "each group's label and the predicted category per shape (with CIEDE2000). Every photo, and the first "
+            "render of each asset."
         ),
         "",
         f"![Real photos](results/{GALLERY})",
@@ -177,22 +178,30 @@ def replace_section(text: str, lines: list[str]) -> str:
     return "\n".join(new).rstrip("\n") + "\n"
 
 
+def gallery_rows(transfers: list[Transfer]) -> list[list[Transfer]]:
+    """The gallery's rows, one per image (its transfers are consecutive): every photo, but only the first
+    render of each asset, since an asset's five renders would push the assets after it out of the
+    gallery's GALLERY_ROWS."""
+    rows: list[list[Transfer]] = []
+    assets: set[int] = set()
+    for t in transfers:
+        record = t.record
+        if rows and (rows[-1][0].record["image"], rows[-1][0].record["entry"]) == (record["image"], record["entry"]):
+            rows[-1].append(t)
+        elif record["kind"] != "asset" or record["entry"] not in assets:
+            if record["kind"] == "asset":
+                assets.add(record["entry"])
+            rows.append([t])
+    return rows[:GALLERY_ROWS]
+
+
 def gallery(transfers: list[Transfer], path: Path, shapes_per_photo: int) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows: list[list[Transfer]] = []
-    for t in transfers:  # one row per image: its transfers are consecutive
-        if rows and (rows[-1][0].record["image"], rows[-1][0].record["entry"]) == (
-            t.record["image"],
-            t.record["entry"],
-        ):
-            rows[-1].append(t)
-        else:
-            rows.append([t])
-    rows = rows[:GALLERY_ROWS] or [[]]
+    rows = gallery_rows(transfers) or [[]]
     cols = 1 + shapes_per_photo + 1  # photo | results | text
     fig, axes = plt.subplots(
         len(rows),
