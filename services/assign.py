@@ -50,8 +50,6 @@ LONE_POSE_PROJECTION = 1.0
 # back fabric. Backs, seats and arms are left free: PartNet labels a part's structure, and a back built of frame
 # bars may still be covered in the photo's upholstery (measured in docs/ablations.md, session 23).
 WORLD_SUPPORT = {"chair": ("chair/chair_base",), "table": ("table",), "bed": ("bed/bed_unit/bed_sleep_area",)}
-# A part named a cushion is upholstered whatever its label: fabric or leather, as every padded part of the world.
-PADDED_SUPPORT = True
 
 
 @dataclass
@@ -90,7 +88,7 @@ def _within_support(
     heads' sidecars list them in that order)."""
     if material_category is None:
         return probs
-    if PADDED_SUPPORT and is_padded(name):
+    if is_padded(name):  # upholstered whatever its label, as every padded part of the world
         support = PADDED_CATEGORIES
     elif label.startswith(WORLD_SUPPORT.get(category, ())):
         support = category_support(category, material_group(category, label))

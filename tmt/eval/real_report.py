@@ -179,20 +179,24 @@ def replace_section(text: str, lines: list[str]) -> str:
 
 
 def gallery_rows(transfers: list[Transfer]) -> list[list[Transfer]]:
-    """The gallery's rows, one per image (its transfers are consecutive): every photo, but only the first
-    render of each asset, since an asset's five renders would push the assets after it out of the
-    gallery's GALLERY_ROWS."""
+    """The gallery's rows, one per image: every photo, but only the first render of each asset, since an
+    asset's five renders would push the assets after it out of the gallery's GALLERY_ROWS."""
     rows: list[list[Transfer]] = []
-    assets: set[int] = set()
-    for t in transfers:
-        record = t.record
-        if rows and (rows[-1][0].record["image"], rows[-1][0].record["entry"]) == (record["image"], record["entry"]):
+    for t in transfers:  # one row per image: its transfers are consecutive
+        if rows and (rows[-1][0].record["image"], rows[-1][0].record["entry"]) == (t.record["image"], t.record["entry"]):
             rows[-1].append(t)
-        elif record["kind"] != "asset" or record["entry"] not in assets:
-            if record["kind"] == "asset":
-                assets.add(record["entry"])
+        else:
             rows.append([t])
-    return rows[:GALLERY_ROWS]
+    shown_assets: set[int] = set()
+    kept = []
+    for row in rows:
+        record = row[0].record
+        if record["kind"] == "asset":
+            if record["entry"] in shown_assets:
+                continue
+            shown_assets.add(record["entry"])
+        kept.append(row)
+    return kept[:GALLERY_ROWS]
 
 
 def gallery(transfers: list[Transfer], path: Path, shapes_per_photo: int) -> None:
