@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+from itertools import groupby
 from pathlib import Path
 
 import numpy as np
@@ -181,12 +182,8 @@ def replace_section(text: str, lines: list[str]) -> str:
 def gallery_rows(transfers: list[Transfer]) -> list[list[Transfer]]:
     """The gallery's rows, one per image: every photo, but only the first render of each asset, since an
     asset's five renders would push the assets after it out of the gallery's GALLERY_ROWS."""
-    rows: list[list[Transfer]] = []
-    for t in transfers:  # one row per image: its transfers are consecutive
-        if rows and (rows[-1][0].record["image"], rows[-1][0].record["entry"]) == (t.record["image"], t.record["entry"]):
-            rows[-1].append(t)
-        else:
-            rows.append([t])
+    # One row per image: its transfers are consecutive.
+    rows = [list(row) for _, row in groupby(transfers, key=lambda t: (t.record["image"], t.record["entry"]))]
     shown_assets: set[int] = set()
     kept = []
     for row in rows:
