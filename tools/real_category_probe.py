@@ -24,22 +24,23 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from services.material_rule import softmax
-from services.models import OnnxModel, load_model
+from services.models import load_model
 from services.object_mask import objectness
 from services.photo import load_photo, prepare_photo, separate_object
-from services.predict import backbone_maps, head_context, input_size, region_descriptors
-from tmt.vision.regions import POOLED_CHANNELS
+from services.predict import backbone_maps, head_context, head_frame, input_size, region_descriptors
+from tmt.vision.regions import COLOUR_STATS, CONTEXT, POOLED_CHANNELS
 
 SEAT = "chair/chair_seat/seat_surface/seat_single_surface"
 # The descriptor's blocks (tmt.vision.regions): the backbone's maps at strides 4, 8, 16, 32, then the colour.
+S4, S8, S16, S32 = np.cumsum([0, 24, 40, 112, 320])[:4].tolist()
 BLOCKS = {
-    "s4": slice(0, 24),
-    "s8": slice(24, 64),
-    "s16": slice(64, 176),
-    "s32": slice(176, POOLED_CHANNELS),
-    "s4+s8": slice(0, 64),
-    "s16+s32": slice(64, POOLED_CHANNELS),
-    "colour": slice(-6, None),
+    "s4": slice(S4, S8),
+    "s8": slice(S8, S16),
+    "s16": slice(S16, S32),
+    "s32": slice(S32, POOLED_CHANNELS),
+    "s4+s8": slice(S4, S16),
+    "s16+s32": slice(S16, POOLED_CHANNELS),
+    "colour": slice(-len(COLOUR_STATS), None),
 }
 
 
@@ -49,15 +50,14 @@ class Probe:
         self.mask_of = objectness(self.backbone, load_model("object_mask"))
         self.categories = self.head.sidecar["categories"]
 
-    def describe(self, path: Path, label: str | None) -> np.ndarray:
-        """The whole object's descriptor, read at the head's own frame and input size."""
+    def describe(self, path: Path, label: str) -> np.ndarray:
+        """The whole object's descriptor with ``label``'s part context, read at the head's own frame and input size."""
         photo = load_photo(path)
         prepared = prepare_photo(photo, separate_object(photo, self.mask_of), 256)
-        head: OnnxModel = self.head
-        rgb, mask = prepared.framed(head.sidecar.get("frame", 256))
-        size = input_size(head)
+        rgb, mask = prepared.framed(head_frame(self.head) or prepared.rgb.shape[0])
+        size = input_size(self.head)
         maps = backbone_maps(self.backbone, rgb, size)
-        context = head_context(head, "chair", [label], 1)
+        context = head_context(self.head, "chair", [label], 1)
         return region_descriptors(self.backbone, rgb, [mask], context, mask, maps, size)
 
     def probabilities(self, x: np.ndarray) -> np.ndarray:
@@ -92,10 +92,12 @@ def main() -> int:
         return 0
     print(f"{'photo':34s} {'with the context':42s} | without")
     for path in photos:
+        with_context = probe.describe(path, args.context_label)
+        without = with_context.copy()
+        without[:, CONTEXT] = 0.0  # an unknown part's context (head_context of None)
         row = []
-        for label in (args.context_label, None):
-            probs = probe.probabilities(probe.describe(path, label))
-            row.append(" ".join(f"{c[:4]} {p:.2f}" for c, p in zip(probe.categories, probs)))
+        for x in (with_context, without):
+            row.append(" ".join(f"{c[:4]} {p:.2f}" for c, p in zip(probe.categories, probe.probabilities(x))))
         print(f"{path.stem[:34]:34s} {row[0]:42s} | {row[1]}")
     return 0
 
