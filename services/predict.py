@@ -15,7 +15,14 @@ import numpy as np
 from services.material_rule import material_scores
 from services.models import MODELS_DIR, OnnxModel, load_model
 from services.photo import PreparedPhoto
-from tmt.vision.regions import BACKBONE_SIZE, REGION_LAB, backbone_input, describe_regions, part_context
+from tmt.vision.regions import (
+    BACKBONE_SIZE,
+    REGION_LAB,
+    backbone_input,
+    describe_regions,
+    part_context,
+    photo_detail,
+)
 
 _BACKBONES: dict[Path, OnnxModel] = {}
 _HEAD_ARRAYS: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # head sha256 -> its sidecar's arrays
@@ -54,11 +61,12 @@ def region_descriptors(
     object_mask: np.ndarray | None = None,
     maps: dict[str, np.ndarray] | None = None,
     size: int = BACKBONE_SIZE,
+    detail: float | None = None,
 ) -> np.ndarray:
     """``maps``: the backbone's maps of ``rgb`` when already computed (``backbone_maps``); ``size``: the side the
-    backbone reads ``rgb`` at (the head's ``input_size``)."""
+    backbone reads ``rgb`` at (the head's ``input_size``); ``detail``: for heads that take it (``head_detail``)."""
     run = (lambda x: list(maps.values())) if maps is not None else (lambda x: list(backbone.run(image=x).values()))
-    return describe_regions(run, rgb, np.stack(region_masks), context, object_mask, size)
+    return describe_regions(run, rgb, np.stack(region_masks), context, object_mask, size, detail)
 
 
 def head_arrays(model: OnnxModel) -> tuple[np.ndarray, np.ndarray]:
@@ -79,6 +87,14 @@ def head_context(model: OnnxModel, category: str | None, labels: list[str | None
     if category is None or labels is None:
         labels = [None] * count  # unknown parts: all-zero context
     return part_context(category or "", labels)
+
+
+def head_detail(model: OnnxModel, source_side: float) -> float | None:
+    """The photo's detail for a head trained with it (its sidecar's ``detail``), else None. ``source_side``: the
+    side, in the photo's own pixels, of the square the object was framed from (``PreparedPhoto.box``)."""
+    if "detail" not in model.sidecar:
+        return None
+    return photo_detail(source_side, head_frame(model) or BACKBONE_SIZE)
 
 
 def predict_regions(
@@ -113,8 +129,10 @@ def predict_regions(
     if photo is not None and frame is not None and frame != rgb.shape[0]:
         rgb, object_mask = photo.framed(frame)
     context = head_context(model, category, labels, len(region_masks))
+    # Without the photo, the image given is all there is to know of its resolution.
+    detail = head_detail(model, photo.box.side if photo is not None else rgb.shape[0])
     descriptors = region_descriptors(
-        backbone or backbone_for(model), rgb, region_masks, context, object_mask, maps, input_size(model)
+        backbone or backbone_for(model), rgb, region_masks, context, object_mask, maps, input_size(model), detail
     )
     out = model.run(region=descriptors)
     material_category, material_lab = head_arrays(model)

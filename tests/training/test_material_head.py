@@ -252,6 +252,66 @@ def test_a_head_trained_at_a_finer_frame_reads_the_photo_there(library, tmp_path
     assert not np.allclose(read, scaled_up, atol=1e-4)
 
 
+def test_a_views_detail_is_its_box_in_the_pixels_the_small_photo_shrink_left():
+    from tmt.vision.regions import photo_detail
+    from training.material.features import photo_like_view
+
+    rgb = np.full((512, 512, 3), 255, np.uint8)
+    rgb[100:400, 150:350] = (120, 80, 60)
+    mask = np.zeros((512, 512), bool)
+    mask[100:400, 150:350] = True
+    sharp, sharp_detail = photo_like_view(rgb, None, mask, np.random.default_rng(2), 1.0, 0.0, 512, (0.0, 0.35))
+    assert sharp_detail == pytest.approx(photo_detail(sharp.box.side, 512)) and -1 < sharp_detail < 0
+    # Always shrunk: the same draws as photo_degrade's, so its factor is known.
+    _, applied = photo_degrade(rgb, np.random.default_rng(2), 1.0, (1.0, 0.35))
+    small, small_detail = photo_like_view(rgb, None, mask, np.random.default_rng(2), 1.0, 0.0, 512, (1.0, 0.35))
+    assert small_detail == pytest.approx(np.log2(small.box.side * applied["downscale"] / 512), abs=1e-6)
+    assert small_detail < sharp_detail
+    assert photo_detail(100, 512) == pytest.approx(np.log2(100 / 512)) and photo_detail(2000, 512) == 0.0
+    assert photo_detail(10, 512) == -3.0  # clipped to the range the training views span
+
+
+def test_a_head_told_the_photos_detail_reads_it_from_the_photos_own_pixels(library, tmp_path):
+    """Descriptors with the view's detail: the sidecar says so, and the service gives the head the detail of the
+    photo the frame was cut from, so a small photo's frame is read unlike the same pixels from a large one."""
+    from services.photo import Photo, prepare_photo
+
+    data = tmp_path / "data"
+    build_dataset(BuildConfig("chair", shapes=5, views=2, seed=4, size=256, test_every=5), data, library=library)
+    config = FeatureConfig(copies=1, frame=512, backbone_size=448, small_photos=(0.5, 0.25), detail=True)
+    metrics = fit_material([data], tmp_path / "run", settings=(3,), steps=20, feature_config=config, workers=1,
+                           log=lambda *_: None)
+    assert metrics["detail"] is True
+    train = FeatureSet.load(tmp_path / "run" / "features_train.npz")
+    detail = train.x[:, -7].astype(np.float32)  # just before the 6 colour statistics
+    assert train.x.shape[1] == 496 + len(MATERIAL_GROUPS) + 1 + 6
+    assert detail.min() >= -3 and detail.max() <= 0 and len(np.unique(detail)) > 2  # views of several sizes
+    sidecar = export_head(tmp_path / "run" / "setting3" / "model.pt", tmp_path / "models" / "material.onnx",
+                          run_dir=tmp_path / "run")
+    assert sidecar["detail"]["function"] == "tmt.vision.regions.photo_detail"
+    assert sidecar["input"]["shape"][1] == train.x.shape[1]
+    model = load_model("material", tmp_path / "models", threads=1)
+    texture = np.random.default_rng(0).integers(0, 255, (100, 80, 3), dtype=np.uint8)
+
+    def photo_of(scale: int):
+        rgb = np.full((180 * scale, 180 * scale, 3), 255, np.uint8)
+        rgb[40 * scale : 140 * scale, 50 * scale : 130 * scale] = cv2.resize(
+            texture, (80 * scale, 100 * scale), interpolation=cv2.INTER_NEAREST
+        )
+        mask = np.zeros(rgb.shape[:2], bool)
+        mask[40 * scale : 140 * scale, 50 * scale : 130 * scale] = True
+        return prepare_photo(Photo(rgb, None, "test"), mask, 256)
+
+    region = [np.zeros((128, 128), bool)]
+    region[0][20:108, 30:98] = True
+    large, small = photo_of(8), photo_of(1)  # the object 800 and 100 px tall
+    for prepared, sharp in ((large, True), (small, False)):
+        framed_rgb, framed_mask = prepared.framed(512)
+        read = predict_regions(model, prepared.rgb, prepared.mask, region, photo=prepared)
+        direct = predict_regions(model, framed_rgb, framed_mask, region)  # the 512 px image alone: detail 0
+        assert np.allclose(read, direct, atol=1e-6) == sharp
+
+
 def test_an_ensemble_averages_its_members_and_exports_as_one_graph(run, tmp_path):
     import torch
 

@@ -25,6 +25,7 @@ COLOUR_STATS = ("L_mean", "a_mean", "b_mean", "L_std", "a_std", "b_std")
 POOLED_CHANNELS = 24 + 40 + 112 + 320  # the backbone's four maps, first in a descriptor
 CONTEXT = slice(POOLED_CHANNELS, POOLED_CHANNELS + len(MATERIAL_GROUPS))  # the part group, when a descriptor has one
 REGION_LAB = slice(-6, -3)  # the region's mean Lab colour: the colour statistics are always last
+DETAIL_RANGE = (1 / 8, 1.0)  # source pixels per framed pixel, clipped: above 1 the frame is a downscale, sharp
 
 
 def backbone_input(rgb: np.ndarray, size: int = BACKBONE_SIZE) -> np.ndarray:
@@ -107,6 +108,16 @@ def region_colours(rgb: np.ndarray, masks: np.ndarray, object_mask: np.ndarray |
     return colour_stats(rgb, regions)
 
 
+def photo_detail(source_side: float, frame: int) -> float:
+    """log2 of the source pixels behind each pixel of the frame, in [-3, 0]: how much the framed photo is upscaled.
+
+    A web photo's object is often 100-250 px across, so the 512 px frame meets it upscaled 2-5x and without the
+    fine texture (weave, grain) that tells fabric from leather at full size. Told the factor, a head can learn
+    when the texture's absence means nothing (docs/ablations.md, session 27).
+    """
+    return float(np.log2(np.clip(source_side / frame, *DETAIL_RANGE)))
+
+
 def describe_regions(
     run_backbone: Callable[[np.ndarray], Sequence[np.ndarray]],
     rgb: np.ndarray,
@@ -114,19 +125,24 @@ def describe_regions(
     context: np.ndarray | None = None,
     object_mask: np.ndarray | None = None,
     size: int = BACKBONE_SIZE,
+    detail: float | None = None,
 ) -> np.ndarray:
     """Descriptors of the regions of one image: pooled backbone features, the part context when given
-    (``part_context``), then the 6 colour statistics (always last; ``region_colours``).
+    (``part_context``), the image's detail when given (``photo_detail``), then the 6 colour statistics (always
+    last; ``region_colours``).
 
     run_backbone : (1, 3, size, size) -> feature maps (1, C_k, h_k, w_k), shallow to deep.
     rgb : (H, H, 3) uint8, the object cut out over white (any size: the backbone sees it at ``size`` px).
     masks : R masks (S, S) bool, S need not be H; the colour statistics are taken at H.
     object_mask : the object's mask (any square size), which the colour statistics keep to.
-    Returns (R, sum C_k + 6) float32.
+    Returns (R, sum C_k [+ groups] [+ 1] + 6) float32.
     """
     masks = np.asarray(masks, bool)
     if len(masks) == 0:
         return np.zeros((0, 0), np.float32)
     maps = [m[0] for m in run_backbone(backbone_input(rgb, size))]
-    parts = [pool_under_masks(maps, masks), *([] if context is None else [context]), region_colours(rgb, masks, object_mask)]
+    parts = [pool_under_masks(maps, masks), *([] if context is None else [context])]
+    if detail is not None:
+        parts.append(np.full((len(masks), 1), detail, np.float32))
+    parts.append(region_colours(rgb, masks, object_mask))
     return np.concatenate(parts, axis=1).astype(np.float32)

@@ -30,6 +30,7 @@ def _fit_material(args: argparse.Namespace) -> int:
             backbone_size=args.backbone_size,
             small_photos=tuple(args.small_photos),
             coloured_lights=args.coloured_lights,
+            detail=args.detail,
         ),
         workers=args.workers,
         seed=args.seed,
@@ -121,6 +122,11 @@ def add_train_parser(train_subparsers: argparse._SubParsersAction) -> None:
     )
     fit.add_argument(
         "--coloured-lights", type=float, default=0.0, help="share of training views lit by two coloured lights"
+    )
+    fit.add_argument(
+        "--detail",
+        action="store_true",
+        help="each descriptor also says how much its view was upscaled (tmt.vision.regions.photo_detail)",
     )
     fit.set_defaults(func=_fit_material)
     tune = train_subparsers.add_parser(

@@ -28,7 +28,7 @@ from services.photo import Photo, PreparedPhoto, prepare_photo
 from services.segment import separate_background
 from tmt.materials import CATEGORIES
 from tmt.vision.crop import crop_resize
-from tmt.vision.regions import BACKBONE_SIZE, describe_regions, mask_weights, part_context
+from tmt.vision.regions import BACKBONE_SIZE, describe_regions, mask_weights, part_context, photo_detail
 from training.material.photo_aug import SMALL_PHOTOS, photo_degrade
 
 FRAME = 256  # services.pipeline.FRAME: the default frame
@@ -57,6 +57,9 @@ class FeatureConfig:
     # Share of training views lit by two coloured lights (photo_aug.coloured_light): the category should not
     # follow the light's colour.
     coloured_lights: float = 0.0
+    # Each region's descriptor also says how much its view was upscaled (tmt.vision.regions.photo_detail): the
+    # shrunk views' factor times the object's box over the frame, as the pipeline computes it for a real photo.
+    detail: bool = False
     seed: int = 0
 
 
@@ -88,22 +91,24 @@ def label_paths(assignment: dict) -> dict[int, str]:
 def photo_like_view(
     rgb, alpha, true_mask, rng, degrade: float, separate_share: float, frame: int = FRAME, small=SMALL_PHOTOS,
     coloured_lights: float = 0.0,
-) -> PreparedPhoto:
+) -> tuple[PreparedPhoto, float]:
     """A view as the service would get it as a photo: degraded like a camera's, cut out with its alpha, its true
-    mask or, for ``separate_share`` of the views over a background, the service's colour separation; framed."""
-    rgb, _ = photo_degrade(rgb, rng, degrade, small, coloured_lights)
+    mask or, for ``separate_share`` of the views over a background, the service's colour separation; framed.
+    Also returns the view's detail (``photo_detail``): the object's box in the pixels the small-photo shrink left."""
+    rgb, applied = photo_degrade(rgb, rng, degrade, small, coloured_lights)
     mask = true_mask if alpha is None else alpha > 127
     if alpha is None and rng.random() < separate_share:
         estimated = separate_background(rgb)
         if 0.01 <= estimated.mean() <= 0.97:
             mask = estimated
-    return prepare_photo(Photo(rgb, alpha, "render"), mask, frame)
+    prepared = prepare_photo(Photo(rgb, alpha, "render"), mask, frame)
+    return prepared, photo_detail(prepared.box.side * applied.get("downscale", 1.0), frame)
 
 
 def view_regions(rgb, alpha, label, true_mask, label_material, rng, config: FeatureConfig):
     """One degraded copy of a view -> (framed RGB at ``config.frame``, its object mask, (R, 128, 128) masks,
-    material ids, kinds, label ids)."""
-    prepared = photo_like_view(
+    material ids, kinds, label ids, the view's detail)."""
+    prepared, detail = photo_like_view(
         rgb, alpha, true_mask, rng, config.degrade, config.separate_share, config.frame, config.small_photos,
         config.coloured_lights,
     )
@@ -126,7 +131,7 @@ def view_regions(rgb, alpha, label, true_mask, label_material, rng, config: Feat
             materials.append(label_material[region.label_id])
             kinds.append(1)
             region_labels.append(region.label_id)
-    return prepared.rgb, prepared.mask, masks, materials, kinds, region_labels
+    return prepared.rgb, prepared.mask, masks, materials, kinds, region_labels, detail
 
 
 _SESSION = None
@@ -167,13 +172,18 @@ def shape_features(job: tuple[str, str, int, dict]) -> dict:
         if view is None or not view[3].any():
             continue
         for _ in range(config.copies):
-            framed, object_mask, masks, mats, kind, region_labels = view_regions(*view, label_material, rng, config)
+            framed, object_mask, masks, mats, kind, region_labels, detail = view_regions(*view, label_material, rng, config)
             if masks:
                 context = None
                 if config.context:
                     names = [paths[i] for i in region_labels]
                     context = part_context(names[0].split("/")[0], names)
-                rows.append(describe_regions(run, framed, np.stack(masks), context, object_mask, config.backbone_size))
+                rows.append(
+                    describe_regions(
+                        run, framed, np.stack(masks), context, object_mask, config.backbone_size,
+                        detail if config.detail else None,
+                    )
+                )
                 materials += mats
                 kinds += kind
                 if config.keep_maps:

@@ -156,6 +156,7 @@ def fit_material(
         "backbone_size": feature_config.backbone_size,
         "small_photos": list(feature_config.small_photos),
         "coloured_lights": feature_config.coloured_lights,
+        "detail": feature_config.detail,
         "regions": {"train": len(train), "validation": len(val), "test": len(test)},
         "regions_per_material": {
             "min": int(per_material.min()),

@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from tmt.data.assign import MATERIAL_GROUPS
-from tmt.vision.regions import BACKBONE_SIZE, COLOUR_STATS
+from tmt.vision.regions import BACKBONE_SIZE, COLOUR_STATS, DETAIL_RANGE
 from training.common import OPSET, check_onnx, export_onnx, golden_paths, parity, sidecar_path, write_json
 from training.material.head import FeatureSet, load_head
 
@@ -45,6 +45,13 @@ def _context(features: FeatureSet) -> dict:
     if not features.meta.get("config", {}).get("context"):
         return {}
     return {"context": {"function": "tmt.vision.regions.part_context", "groups": list(MATERIAL_GROUPS)}}
+
+
+def _detail(features: FeatureSet) -> dict:
+    """The sidecar's ``detail`` entry when the descriptors carry the view's upscaling (features.FeatureConfig)."""
+    if not features.meta.get("config", {}).get("detail"):
+        return {}
+    return {"detail": {"function": "tmt.vision.regions.photo_detail", "range": list(DETAIL_RANGE)}}
 
 
 def _features_seconds(run_dir: Path) -> float | None:
@@ -125,11 +132,13 @@ def export_head(
         "descriptor": {
             "function": "tmt.vision.regions.describe_regions",
             "layout": "the backbone's four feature maps (strides 4, 8, 16, 32) averaged under the region's mask, "
+            "the part group's one-hot (when the sidecar has `context`), the photo's detail (when it has `detail`), "
             f"then {', '.join(COLOUR_STATS)} of the region in CIE Lab at the mask's resolution",
             "image": f"the object cut out over white and framed at {frame} px (services.photo.prepare_photo), "
             f"resized to {size} px",
         },
         **_context(test),
+        **_detail(test),
         "categories": list(CATEGORIES),
         "materials": {
             "ids": [s.id for s in library.specs],

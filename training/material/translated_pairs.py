@@ -33,6 +33,7 @@ from services.predict import (
     backbone_for,
     backbone_maps,
     head_context,
+    head_detail,
     head_frame,
     input_size,
     region_descriptors,
@@ -156,14 +157,18 @@ def pair_regions_of(
     if masks:
         context = head_context(head, category, labels, len(masks))
         rgb, object_mask = prepared.framed(head_frame(head) or FRAME)  # the head's own frame
-        photo_x = region_descriptors(backbone, rgb, masks, context, object_mask, backbone_maps(backbone, rgb, size), size)
+        photo_x = region_descriptors(
+            backbone, rgb, masks, context, object_mask, backbone_maps(backbone, rgb, size), size,
+            head_detail(head, prepared.box.side),
+        )
     target = record["target"]["parts"]
     projection_labels = regions.projection_labels
     projection_x = np.zeros((0, photo_x.shape[1]), np.float32)
     if regions.projection_masks:
         context = head_context(head, category, projection_labels, len(projection_labels))
         projection_x = region_descriptors(
-            backbone, inference.translation.color, regions.projection_masks, context, regions.projection_object, size=size
+            backbone, inference.translation.color, regions.projection_masks, context, regions.projection_object, size=size,
+            detail=head_detail(head, inference.translation.color.shape[0]),
         )
     links = [
         (k, r)

@@ -38,7 +38,7 @@ class MapConfig:
 
 def view_copy(rgb, alpha, label, true_mask, rng, config: MapConfig):
     """One degraded copy of a view -> (framed 256 px RGB, its (label_size,)^2 labels, 0 off the object)."""
-    prepared = photo_like_view(rgb, alpha, true_mask, rng, config.degrade, config.separate_share)
+    prepared, _ = photo_like_view(rgb, alpha, true_mask, rng, config.degrade, config.separate_share)
     size = config.label_size
     labels = crop_resize(label, prepared.box, size, nearest=True)
     on_object = cv2.resize(prepared.mask.astype(np.uint8), (size, size), interpolation=cv2.INTER_NEAREST) > 0
