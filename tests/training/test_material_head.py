@@ -18,7 +18,7 @@ from tmt.data.build import BuildConfig, build_dataset
 from tmt.vision.regions import colour_stats, part_context, pool_under_masks, region_colours, to_lab
 from training.material.features import FeatureConfig
 from training.material.fit import colour_floor, fit_material, library_arrays
-from training.material.head import FeatureSet, load_head
+from training.material.head import FeatureSet, carries_context, load_head
 from training.material.head_export import export_head
 from training.material.photo_aug import photo_degrade
 from training.material.translated_pairs import (
@@ -285,6 +285,7 @@ def test_a_head_told_the_photos_detail_reads_it_from_the_photos_own_pixels(libra
     train = FeatureSet.load(tmp_path / "run" / "features_train.npz")
     detail = train.x[:, -7].astype(np.float32)  # just before the 6 colour statistics
     assert train.x.shape[1] == 496 + len(MATERIAL_GROUPS) + 1 + 6
+    assert carries_context(train.x.shape[1]) and not carries_context(496 + 1 + 6)  # the part-group swap still applies
     assert detail.min() >= -3 and detail.max() <= 0 and len(np.unique(detail)) > 2  # views of several sizes
     sidecar = export_head(tmp_path / "run" / "setting3" / "model.pt", tmp_path / "models" / "material.onnx",
                           run_dir=tmp_path / "run")
@@ -310,6 +311,23 @@ def test_a_head_told_the_photos_detail_reads_it_from_the_photos_own_pixels(libra
         read = predict_regions(model, prepared.rgb, prepared.mask, region, photo=prepared)
         direct = predict_regions(model, framed_rgb, framed_mask, region)  # the 512 px image alone: detail 0
         assert np.allclose(read, direct, atol=1e-6) == sharp
+
+
+def test_texture_dropout_hides_the_shallow_maps_in_training_only():
+    from tmt.vision.regions import TEXTURE
+    from training.material.head import HeadConfig, MaterialHead
+
+    torch.manual_seed(0)
+    head = MaterialHead(HeadConfig(in_dim=30 + TEXTURE.stop, n_materials=7))
+    head.texture_dropout = 1.0
+    x = torch.randn(4, 30 + TEXTURE.stop)
+    other = x.clone()
+    other[:, TEXTURE] = torch.randn(4, TEXTURE.stop)  # another texture, the rest the same
+    head.trunk[2].p = 0.0  # the trunk's own dropout off: the outputs compare exactly
+    head.train()
+    assert all(torch.allclose(a, b) for a, b in zip(head(x), head(other)))
+    head.eval()  # the exported head reads every column
+    assert not torch.allclose(head(x)[0], head(other)[0])
 
 
 def test_an_ensemble_averages_its_members_and_exports_as_one_graph(run, tmp_path):

@@ -23,6 +23,7 @@ BACKBONE_MEAN = 0.5  # EfficientNet-Lite's own normalisation: (rgb / 255 - 0.5) 
 BACKBONE_STD = 0.5
 COLOUR_STATS = ("L_mean", "a_mean", "b_mean", "L_std", "a_std", "b_std")
 POOLED_CHANNELS = 24 + 40 + 112 + 320  # the backbone's four maps, first in a descriptor
+TEXTURE = slice(0, 24 + 40)  # the two shallow maps' columns (strides 4 and 8): fine texture
 CONTEXT = slice(POOLED_CHANNELS, POOLED_CHANNELS + len(MATERIAL_GROUPS))  # the part group, when a descriptor has one
 REGION_LAB = slice(-6, -3)  # the region's mean Lab colour: the colour statistics are always last
 DETAIL_RANGE = (1 / 8, 1.0)  # source pixels per framed pixel, clipped: above 1 the frame is a downscale, sharp

@@ -36,6 +36,7 @@ def _fit_material(args: argparse.Namespace) -> int:
         seed=args.seed,
         head_seed=args.head_seed,
         context_noise=args.context_noise,
+        texture_dropout=args.texture_dropout,
         members=args.members,
         log=lambda line: print(line, file=sys.stderr, flush=True),
     )
@@ -103,6 +104,12 @@ def add_train_parser(train_subparsers: argparse._SubParsersAction) -> None:
         type=float,
         default=0.0,
         help="share of training regions whose part group is swapped for another the same place can have (head.SWAPPABLE)",
+    )
+    fit.add_argument(
+        "--texture-dropout",
+        type=float,
+        default=0.0,
+        help="share of training regions whose shallow maps' columns are set to the training mean (head.HeadTrainConfig)",
     )
     fit.add_argument(
         "--members", type=_positive, default=1, help="heads per Setting trained from successive seeds, averaged as one"

@@ -127,6 +127,7 @@ def fit_material(
     seed: int = 0,
     head_seed: int | None = None,
     context_noise: float = 0.0,
+    texture_dropout: float = 0.0,
     members: int = 1,
     log=print,
 ) -> dict:
@@ -174,7 +175,8 @@ def fit_material(
             model, _ = load_head(run / "model.pt")
         else:
             config = HeadTrainConfig(
-                setting=setting, steps=steps, seed=seed if head_seed is None else head_seed, context_noise=context_noise
+                setting=setting, steps=steps, seed=seed if head_seed is None else head_seed, context_noise=context_noise,
+                texture_dropout=texture_dropout,
             )
             emit = lambda r: log(record_text(r))
             model = train_ensemble(train, run, config, D, material_category, members=members, log=emit)

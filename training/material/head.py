@@ -21,7 +21,7 @@ import torch
 from torch import nn
 
 from tmt.data.assign import MATERIAL_GROUPS
-from tmt.vision.regions import CONTEXT
+from tmt.vision.regions import CONTEXT, TEXTURE
 from training.common import save_checkpoint, start_run, write_json
 from training.material.losses import (
     LossWeights,
@@ -61,6 +61,10 @@ class HeadTrainConfig:
     # fabric back read through a spindle-back shape is "slats", which the world only ever made of wood, metal or
     # plastic. Without the swap the head learns that a group rules out categories whatever the pixels show.
     context_noise: float = 0.0
+    # Share of training regions whose shallow maps' columns (``TEXTURE``) are set to the training mean: a real
+    # photo's fine texture is where it differs most from the world's (dark velvet reads as leather from those
+    # columns alone, docs/ablations.md), so the head should not need them to decide.
+    texture_dropout: float = 0.0
     weights: LossWeights = field(default_factory=LossWeights)
     triplets_per_reference: int = 8
     seed: int = 0
@@ -81,6 +85,7 @@ class MaterialHead(nn.Module):
         self.register_buffer("mean", torch.as_tensor(mean if mean is not None else np.zeros(config.in_dim), dtype=torch.float32))
         self.register_buffer("std", torch.as_tensor(std if std is not None else np.ones(config.in_dim), dtype=torch.float32))
         self.noise = 0.0
+        self.texture_dropout = 0.0
         self.trunk = nn.Sequential(
             nn.Linear(config.in_dim, config.hidden),
             nn.ReLU(inplace=True),
@@ -99,6 +104,9 @@ class MaterialHead(nn.Module):
         z = (region - self.mean) / self.std
         if self.training and self.noise > 0:
             z = z + self.noise * torch.randn_like(z)
+        if self.training and self.texture_dropout > 0:
+            dropped = torch.rand(len(z), 1, device=z.device) < self.texture_dropout
+            z = torch.cat([torch.where(dropped, 0.0, z[:, TEXTURE]), z[:, TEXTURE.stop :]], dim=1)
         embedding = self.embed(self.trunk(z))
         return self.category_head(embedding), self.material_head(embedding), embedding
 
@@ -175,6 +183,12 @@ def _swap_targets() -> list[np.ndarray]:
 SWAP_TARGETS = _swap_targets()
 
 
+def carries_context(n_columns: int) -> bool:
+    """Whether descriptors of ``n_columns`` carry the part-context columns: the pooled maps, the groups, then
+    (optionally the detail and) the 6 colour statistics; without the groups a descriptor is shorter."""
+    return n_columns >= CONTEXT.stop + 6
+
+
 def swap_context(x: torch.Tensor, share: float, rng: np.random.Generator) -> torch.Tensor:
     """A copy of a batch of raw descriptors with ``share`` of the part contexts moved to another group of their
     category that the same place in a piece can have (``SWAPPABLE``; ``HeadTrainConfig.context_noise``). Regions
@@ -222,6 +236,7 @@ def train_head(
     mean, std = train_set.x.mean(0), train_set.x.std(0) + 1e-3
     model = MaterialHead(head_config, mean, std)
     model.noise = config.feature_noise
+    model.texture_dropout = config.texture_dropout
     rng = np.random.default_rng(config.seed)
     x_all = torch.from_numpy(train_set.x)
     material_all = torch.from_numpy(train_set.material)
@@ -230,7 +245,7 @@ def train_head(
     weights = config.weights
     n_metric = round(config.steps * config.metric_fraction) if config.setting == 3 else 0
     by_material = {int(m): np.flatnonzero(train_set.material == m) for m in np.unique(train_set.material)}
-    has_context = train_set.x.shape[1] == CONTEXT.stop + 6  # descriptors with their part-context columns
+    has_context = carries_context(train_set.x.shape[1])
     if n_metric:
         triplets = sample_material_triplets(
             D, material_categories, materials=np.array(sorted(by_material)), per_reference=config.triplets_per_reference, rng=rng
