@@ -18,7 +18,7 @@ from tmt.data.build import BuildConfig, build_dataset
 from tmt.vision.regions import colour_stats, part_context, pool_under_masks, region_colours, to_lab
 from training.material.features import FeatureConfig
 from training.material.fit import colour_floor, fit_material, library_arrays
-from training.material.head import FeatureSet, carries_context, load_head
+from training.material.head import FeatureSet, load_head
 from training.material.head_export import export_head
 from training.material.photo_aug import photo_degrade
 from training.material.translated_pairs import (
@@ -217,6 +217,58 @@ def test_export_gives_the_service_a_working_predictor(run, tmp_path):
         assert np.linalg.norm(lab[probs[0].argmax()] - region) <= np.linalg.norm(lab[plain[0].argmax()] - region)
 
 
+@pytest.mark.parametrize("variant", ["lite0", "lite2"])
+def test_each_backbone_variant_gives_the_maps_its_descriptor_layout_expects(variant):
+    from tmt.vision.regions import BACKBONE_CHANNELS, DescriptorLayout
+    from training.material.backbone import FeaturePyramid
+
+    pyramid = FeaturePyramid(variant=variant)
+    assert tuple(pyramid.channels()) == BACKBONE_CHANNELS[variant]
+    with torch.no_grad():
+        maps = pyramid(torch.zeros(1, 3, 224, 224))
+    assert [m.shape[-1] for m in maps] == [56, 28, 14, 7]  # strides 4, 8, 16, 32
+    layout = DescriptorLayout.of(variant)
+    assert layout.context.start == sum(BACKBONE_CHANNELS[variant]) and layout.texture.stop == sum(BACKBONE_CHANNELS[variant][:2])
+
+
+def test_a_head_on_the_wider_backbone_ships_and_reads_its_own_backbone(library, tmp_path):
+    """Descriptors read with EfficientNet-Lite2: the part-group swap finds their context, and the exported head
+    brings its backbone as models/material_backbone_lite2, which the service runs for it beside the shared one."""
+    from services.predict import backbone_for
+
+    data = tmp_path / "data"
+    build_dataset(BuildConfig("chair", shapes=5, views=2, seed=4, size=256, test_every=5), data, library=library)
+    metrics = fit_material([data], tmp_path / "run", settings=(3,), steps=20, workers=1, log=lambda *_: None,
+                           feature_config=FeatureConfig(copies=1, backbone="lite2"), context_noise=0.5)
+    assert metrics["settings"]["3"]
+    train = FeatureSet.load(tmp_path / "run" / "features_train.npz")
+    assert train.layout.pooled == 24 + 48 + 120 + 352 and train.x.shape[1] == 544 + len(MATERIAL_GROUPS) + 6
+    assert train.layout.carries_context(train.x.shape[1])
+    context = train.x[:, train.layout.context]
+    assert np.allclose(context.sum(1), 1.0)  # the one-hot sits where the layout says
+    sidecar = export_head(tmp_path / "run" / "setting3" / "model.pt", tmp_path / "models" / "material.onnx",
+                          run_dir=tmp_path / "run")
+    assert sidecar["backbone"] == "material_backbone_lite2"
+    assert not (tmp_path / "models" / "material_backbone.onnx").exists()  # the shared backbone is not replaced
+    backbone_sidecar = json.loads((tmp_path / "models" / "material_backbone_lite2.json").read_text())
+    assert (backbone_sidecar["model"], backbone_sidecar["onnx"], backbone_sidecar["variant"]) == (
+        "material_backbone_lite2", "material_backbone_lite2.onnx", "lite2")
+    for name in backbone_sidecar["golden"]["input"], backbone_sidecar["golden"]["output"]:
+        assert (tmp_path / "models" / name).is_file()
+    model = load_model("material", tmp_path / "models", threads=1)
+    backbone = backbone_for(model)
+    assert backbone.path.name == "material_backbone_lite2.onnx"
+    golden = np.load(tmp_path / "models" / backbone_sidecar["golden"]["input"])
+    maps = backbone.run(image=golden)
+    assert [m.shape[1] for m in maps.values()] == [24, 48, 120, 352]
+    rgb = np.full((256, 256, 3), 255, np.uint8)
+    cv2.rectangle(rgb, (60, 60), (200, 200), (150, 90, 40), -1)
+    mask = np.zeros((128, 128), bool)
+    mask[30:100, 30:100] = True
+    probs = predict_regions(model, rgb, None, [mask], category="chair", labels=["chair/chair_seat/seat_surface/seat_single_surface"])
+    assert probs.shape == (1, 600) and np.allclose(probs.sum(1), 1.0, atol=1e-4)
+
+
 def test_a_head_trained_at_a_finer_frame_reads_the_photo_there(library, tmp_path):
     """Renders at 256 px framed at 512 and read at 448: the head's sidecar says so, and the service frames the
     user's photo at 512 from its own pixels (not the 256 px working frame scaled up) for that head."""
@@ -285,7 +337,7 @@ def test_a_head_told_the_photos_detail_reads_it_from_the_photos_own_pixels(libra
     train = FeatureSet.load(tmp_path / "run" / "features_train.npz")
     detail = train.x[:, -7].astype(np.float32)  # just before the 6 colour statistics
     assert train.x.shape[1] == 496 + len(MATERIAL_GROUPS) + 1 + 6
-    assert carries_context(train.x.shape[1]) and not carries_context(496 + 1 + 6)  # the part-group swap still applies
+    assert train.layout.carries_context(train.x.shape[1]) and not train.layout.carries_context(496 + 1 + 6)  # the part-group swap still applies
     assert detail.min() >= -3 and detail.max() <= 0 and len(np.unique(detail)) > 2  # views of several sizes
     sidecar = export_head(tmp_path / "run" / "setting3" / "model.pt", tmp_path / "models" / "material.onnx",
                           run_dir=tmp_path / "run")

@@ -11,6 +11,7 @@ cannot drift apart.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -22,11 +23,48 @@ BACKBONE_SIZE = 224
 BACKBONE_MEAN = 0.5  # EfficientNet-Lite's own normalisation: (rgb / 255 - 0.5) / 0.5
 BACKBONE_STD = 0.5
 COLOUR_STATS = ("L_mean", "a_mean", "b_mean", "L_std", "a_std", "b_std")
-POOLED_CHANNELS = 24 + 40 + 112 + 320  # the backbone's four maps, first in a descriptor
-TEXTURE = slice(0, 24 + 40)  # the two shallow maps' columns (strides 4 and 8): fine texture
-CONTEXT = slice(POOLED_CHANNELS, POOLED_CHANNELS + len(MATERIAL_GROUPS))  # the part group, when a descriptor has one
 REGION_LAB = slice(-6, -3)  # the region's mean Lab colour: the colour statistics are always last
 DETAIL_RANGE = (1 / 8, 1.0)  # source pixels per framed pixel, clipped: above 1 the frame is a downscale, sharp
+
+
+# The channels of each ImageNet backbone's four pooled maps, shallow to deep (training.material.backbone.VARIANTS):
+# lite0 is the backbone every model shares, lite2 a wider and deeper one a material head may read instead.
+BACKBONE_CHANNELS = {"lite0": (24, 40, 112, 320), "lite2": (24, 48, 120, 352)}
+
+
+@dataclass(frozen=True)
+class DescriptorLayout:
+    """Where each block sits in a region descriptor, from the channels of the backbone's four maps (shallow to
+    deep): the pooled maps first, then the part context when there is one, the detail when asked, the colour last."""
+
+    channels: tuple[int, ...] = BACKBONE_CHANNELS["lite0"]
+
+    @classmethod
+    def of(cls, backbone: str) -> DescriptorLayout:
+        return cls(BACKBONE_CHANNELS[backbone])
+
+    @property
+    def pooled(self) -> int:
+        return sum(self.channels)
+
+    @property
+    def texture(self) -> slice:
+        """The two shallow maps' columns (strides 4 and 8): fine texture."""
+        return slice(0, self.channels[0] + self.channels[1])
+
+    @property
+    def context(self) -> slice:
+        """The part group's one-hot, when a descriptor has one."""
+        return slice(self.pooled, self.pooled + len(MATERIAL_GROUPS))
+
+    def carries_context(self, n_columns: int) -> bool:
+        """Whether descriptors of ``n_columns`` have the context: without it they are shorter than its end plus
+        the 6 colour statistics."""
+        return n_columns >= self.context.stop + 6
+
+
+LITE0 = DescriptorLayout()  # the layout of the shared backbone's descriptors
+POOLED_CHANNELS, TEXTURE, CONTEXT = LITE0.pooled, LITE0.texture, LITE0.context
 
 
 def backbone_input(rgb: np.ndarray, size: int = BACKBONE_SIZE) -> np.ndarray:

@@ -10,6 +10,7 @@ import json
 import sys
 
 from tmt.cli_args import positive_int as _positive
+from tmt.vision.regions import BACKBONE_CHANNELS
 from training.material.photo_aug import SMALL_PHOTOS
 
 
@@ -31,6 +32,7 @@ def _fit_material(args: argparse.Namespace) -> int:
             small_photos=tuple(args.small_photos),
             coloured_lights=args.coloured_lights,
             detail=args.detail,
+            backbone=args.backbone,
         ),
         workers=args.workers,
         seed=args.seed,
@@ -134,6 +136,12 @@ def add_train_parser(train_subparsers: argparse._SubParsersAction) -> None:
         "--detail",
         action="store_true",
         help="each descriptor also says how much its view was upscaled (tmt.vision.regions.photo_detail)",
+    )
+    fit.add_argument(
+        "--backbone",
+        choices=sorted(BACKBONE_CHANNELS),
+        default="lite0",
+        help="the ImageNet EfficientNet-Lite the descriptors are read with (lite0: the backbone every model shares)",
     )
     fit.set_defaults(func=_fit_material)
     tune = train_subparsers.add_parser(

@@ -60,6 +60,9 @@ class FeatureConfig:
     # Each region's descriptor also says how much its view was upscaled (tmt.vision.regions.photo_detail): the
     # shrunk views' factor times the object's box over the frame, as the pipeline computes it for a real photo.
     detail: bool = False
+    # The ImageNet backbone the descriptors are read with (training.material.backbone.VARIANTS): a head on another
+    # than the shared lite0 reads the photo through its own file in models/.
+    backbone: str = "lite0"
     seed: int = 0
 
 

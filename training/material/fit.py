@@ -24,7 +24,7 @@ import numpy as np
 from services.material_rule import material_scores
 from tmt.cli_args import record_text
 from tmt.eval.metrics import mean_offdiagonal
-from tmt.vision.regions import POOLED_CHANNELS, REGION_LAB
+from tmt.vision.regions import REGION_LAB
 from training.common import write_json
 from training.material.features import FeatureConfig, build_features
 from training.material.head import (
@@ -43,7 +43,7 @@ SIGMAS = (None, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0)
 
 def drop_context(data: FeatureSet) -> FeatureSet:
     """The descriptors without their part-context columns (between the pooled features and the colour)."""
-    keep = np.r_[0:POOLED_CHANNELS, data.x.shape[1] - 6 : data.x.shape[1]]
+    keep = np.r_[0 : data.layout.pooled, data.x.shape[1] - 6 : data.x.shape[1]]
     return replace(data, x=data.x[:, keep])
 
 
@@ -139,7 +139,7 @@ def fit_material(
     feature_config = feature_config or FeatureConfig(seed=seed)
     backbone = out_dir / "material_backbone.onnx"
     if not backbone.exists():
-        export_backbone(backbone)
+        export_backbone(backbone, variant=feature_config.backbone)
     paths = {}
     # The test regions keep the default camera, so runs trained on other small-photo mixes score the same regions.
     test_config = replace(feature_config, copies=1, seed=seed + 1, small_photos=SMALL_PHOTOS, coloured_lights=0.0)

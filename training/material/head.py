@@ -21,7 +21,7 @@ import torch
 from torch import nn
 
 from tmt.data.assign import MATERIAL_GROUPS
-from tmt.vision.regions import CONTEXT, TEXTURE
+from tmt.vision.regions import LITE0, DescriptorLayout
 from training.common import save_checkpoint, start_run, write_json
 from training.material.losses import (
     LossWeights,
@@ -61,7 +61,7 @@ class HeadTrainConfig:
     # fabric back read through a spindle-back shape is "slats", which the world only ever made of wood, metal or
     # plastic. Without the swap the head learns that a group rules out categories whatever the pixels show.
     context_noise: float = 0.0
-    # Share of training regions whose shallow maps' columns (``TEXTURE``) are set to the training mean: a real
+    # Share of training regions whose shallow maps' columns (``DescriptorLayout.texture``) are set to the training mean: a real
     # photo's fine texture is where it differs most from the world's (dark velvet reads as leather from those
     # columns alone, docs/ablations.md), so the head should not need them to decide.
     texture_dropout: float = 0.0
@@ -86,6 +86,7 @@ class MaterialHead(nn.Module):
         self.register_buffer("std", torch.as_tensor(std if std is not None else np.ones(config.in_dim), dtype=torch.float32))
         self.noise = 0.0
         self.texture_dropout = 0.0
+        self.texture = LITE0.texture  # the descriptors' texture columns (train_head sets its set's)
         self.trunk = nn.Sequential(
             nn.Linear(config.in_dim, config.hidden),
             nn.ReLU(inplace=True),
@@ -106,7 +107,7 @@ class MaterialHead(nn.Module):
             z = z + self.noise * torch.randn_like(z)
         if self.training and self.texture_dropout > 0:
             dropped = torch.rand(len(z), 1, device=z.device) < self.texture_dropout
-            z = torch.cat([torch.where(dropped, 0.0, z[:, TEXTURE]), z[:, TEXTURE.stop :]], dim=1)
+            z = torch.cat([torch.where(dropped, 0.0, z[:, self.texture]), z[:, self.texture.stop :]], dim=1)
         embedding = self.embed(self.trunk(z))
         return self.category_head(embedding), self.material_head(embedding), embedding
 
@@ -162,6 +163,11 @@ class FeatureSet:
     def __len__(self) -> int:
         return len(self.material)
 
+    @property
+    def layout(self) -> DescriptorLayout:
+        """Where the blocks sit in these descriptors: the backbone they were computed with decides."""
+        return DescriptorLayout.of(self.meta.get("config", {}).get("backbone", "lite0"))
+
 
 # The groups a shape's label can put on a photographed part made another way: a sofa's padded back read as a
 # spindle-back chair's slats, a leather arm as a wooden armrest, a padded headboard as the bed's frame. Hardware,
@@ -183,17 +189,14 @@ def _swap_targets() -> list[np.ndarray]:
 SWAP_TARGETS = _swap_targets()
 
 
-def carries_context(n_columns: int) -> bool:
-    """Whether descriptors of ``n_columns`` carry the part-context columns: the pooled maps, the groups, then
-    (optionally the detail and) the 6 colour statistics; without the groups a descriptor is shorter."""
-    return n_columns >= CONTEXT.stop + 6
-
-
-def swap_context(x: torch.Tensor, share: float, rng: np.random.Generator) -> torch.Tensor:
+def swap_context(
+    x: torch.Tensor, share: float, rng: np.random.Generator, layout: DescriptorLayout = LITE0
+) -> torch.Tensor:
     """A copy of a batch of raw descriptors with ``share`` of the part contexts moved to another group of their
     category that the same place in a piece can have (``SWAPPABLE``; ``HeadTrainConfig.context_noise``). Regions
     without a context or of a fixed group keep theirs."""
-    context = x[:, CONTEXT]
+    columns = layout.context
+    context = x[:, columns]
     rows = np.flatnonzero((context.sum(1) > 0).numpy() & (rng.random(len(x)) < share))
     if len(rows) == 0:
         return x
@@ -201,8 +204,8 @@ def swap_context(x: torch.Tensor, share: float, rng: np.random.Generator) -> tor
     for row in rows:
         targets = SWAP_TARGETS[int(context[row].argmax())]
         if len(targets):
-            x[row, CONTEXT] = 0.0
-            x[row, CONTEXT.start + int(rng.choice(targets))] = 1.0
+            x[row, columns] = 0.0
+            x[row, columns.start + int(rng.choice(targets))] = 1.0
     return x
 
 
@@ -245,7 +248,9 @@ def train_head(
     weights = config.weights
     n_metric = round(config.steps * config.metric_fraction) if config.setting == 3 else 0
     by_material = {int(m): np.flatnonzero(train_set.material == m) for m in np.unique(train_set.material)}
-    has_context = carries_context(train_set.x.shape[1])
+    layout = train_set.layout
+    model.texture = layout.texture
+    has_context = layout.carries_context(train_set.x.shape[1])
     if n_metric:
         triplets = sample_material_triplets(
             D, material_categories, materials=np.array(sorted(by_material)), per_reference=config.triplets_per_reference, rng=rng
@@ -268,7 +273,7 @@ def train_head(
             group["lr"] = lr
         batch = x_all[idx]
         if config.context_noise > 0 and has_context:
-            batch = swap_context(batch, config.context_noise, rng)
+            batch = swap_context(batch, config.context_noise, rng, layout)
         cat_logits, mat_logits, embedding = model(batch)
         if metric:
             # B^A: the batch's own triplets (rows 3k, 3k+1, 3k+2), which are triplets of A^M by construction.

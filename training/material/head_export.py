@@ -19,6 +19,7 @@ import torch
 from tmt.data.assign import MATERIAL_GROUPS
 from tmt.vision.regions import BACKBONE_SIZE, COLOUR_STATS, DETAIL_RANGE
 from training.common import OPSET, check_onnx, export_onnx, golden_paths, parity, sidecar_path, write_json
+from training.material.backbone import backbone_file_stem
 from training.material.head import FeatureSet, load_head
 
 INPUT_NAME = "region"
@@ -66,12 +67,22 @@ def _features_seconds(run_dir: Path) -> float | None:
     return round(total, 1)
 
 
+def copy_backbone_file(src: Path, dest: Path) -> None:
+    """The backbone's ONNX file, golden files and sidecar under ``dest``'s name (its sidecar names them)."""
+    for path, target in zip([src, *golden_paths(src)], [dest, *golden_paths(dest)]):
+        shutil.copy2(path, target)
+    sidecar = json.loads(sidecar_path(src).read_text())
+    golden_in, golden_out = golden_paths(dest)
+    sidecar.update(model=dest.stem, onnx=dest.name)
+    sidecar["golden"] = {**sidecar["golden"], "input": golden_in.name, "output": golden_out.name}
+    write_json(sidecar_path(dest), sidecar)
+
+
 def export_head(
     checkpoint: str | Path,
     out: str | Path,
     *,
     run_dir: str | Path,
-    backbone: str = "material_backbone",
     metrics: dict | None = None,
     copy_backbone: bool = True,
     floors: bool = True,
@@ -90,6 +101,9 @@ def export_head(
     material_lab = np.load(run_dir / "material_lab.npy")
     test = FeatureSet.load(run_dir / "features_test.npz")
     features = test.meta.get("config", {})
+    # The run's backbone is always its material_backbone.onnx; in models/ a variant other than the shared one
+    # goes under its own name, which the sidecar gives the service.
+    backbone = backbone_file_stem(features.get("backbone", "lite0"))
     size, frame = int(features.get("backbone_size", BACKBONE_SIZE)), int(features.get("frame", 256))
     pick = np.random.default_rng(0).choice(len(test), size=min(64, len(test)), replace=False)
     inputs = test.x[np.sort(pick)].astype(np.float32)
@@ -106,10 +120,9 @@ def export_head(
     np.save(golden_in, golden_x)
     np.savez(golden_out, category_logits=cat.numpy(), material_logits=mat.numpy(), embedding=emb.numpy())
 
-    backbone_src = run_dir / f"{backbone}.onnx"
-    if copy_backbone and backbone_src.resolve() != (out.parent / backbone_src.name).resolve():
-        for path in [backbone_src, sidecar_path(backbone_src), *golden_paths(backbone_src)]:
-            shutil.copy2(path, out.parent / path.name)
+    backbone_src = run_dir / "material_backbone.onnx"
+    if copy_backbone and backbone_src.resolve() != (out.parent / f"{backbone}.onnx").resolve():
+        copy_backbone_file(backbone_src, out.parent / f"{backbone}.onnx")
 
     floor_table = write_floor_table(run_dir, out) if floors else {}  # the evaluation reads the Setting 3 head's
     library = load_library()

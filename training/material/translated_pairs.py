@@ -268,7 +268,7 @@ def tune_predictors(
         loss = loss_p + loss_o
         if replay is not None and config.replay > 0:
             rows = rng.integers(0, len(replay), size=config.replay)
-            batch = swap_context(torch.from_numpy(replay.x[rows]), context_noise, rng)
+            batch = swap_context(torch.from_numpy(replay.x[rows]), context_noise, rng, replay.layout)
             truth = torch.from_numpy(replay.material[rows])
             for model in (exemplar, projection):
                 r_cat, r_mat, _ = model(batch)
