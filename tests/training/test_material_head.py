@@ -269,6 +269,18 @@ def test_a_head_on_the_wider_backbone_ships_and_reads_its_own_backbone(library, 
     assert probs.shape == (1, 600) and np.allclose(probs.sum(1), 1.0, atol=1e-4)
 
 
+def test_fine_tuning_refuses_descriptors_of_another_backbone(tmp_path):
+    from training.material.finetune import MapSet
+
+    meta = json.dumps({"config": {"backbone": "lite2"}})
+    path = tmp_path / "features_train.npz"
+    np.savez(path, x=np.zeros((2, 8), np.float32), material=np.zeros(2, np.int64), category=np.zeros(2, np.int64),
+             shape=np.zeros(2, np.int32), kind=np.zeros(2, np.int8), image=np.zeros(2, np.int32),
+             weights=np.zeros((2, 49), np.float32), maps=np.zeros((1, 112, 14, 14), np.float16), meta=meta)
+    with pytest.raises(ValueError, match="lite2"):
+        MapSet.load(path)
+
+
 def test_a_head_trained_at_a_finer_frame_reads_the_photo_there(library, tmp_path):
     """Renders at 256 px framed at 512 and read at 448: the head's sidecar says so, and the service frames the
     user's photo at 512 from its own pixels (not the 256 px working frame scaled up) for that head."""

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from tmt.vision.regions import POOLED_CHANNELS
+from tmt.vision.regions import LITE0, POOLED_CHANNELS
 from training.common import load_checkpoint, save_checkpoint, start_run, write_json
 from training.material.backbone import TAPS, pretrained_efficientnet
 from training.material.head import FeatureSet, MaterialHead, cosine_lr, load_head
@@ -76,8 +76,12 @@ class MapSet:
 
     @classmethod
     def load(cls, path: str | Path) -> MapSet:
+        regions = FeatureSet.load(path)
+        if regions.layout != LITE0:  # the top stage is Lite0's blocks, and S32 its columns
+            raise ValueError(f"{path}: fine-tuning takes descriptors read with the shared Lite0 backbone, not "
+                             f"{regions.meta['config']['backbone']}")
         with np.load(path) as d:
-            return cls(FeatureSet.load(path), d["image"], d["weights"].astype(np.float32), d["maps"])
+            return cls(regions, d["image"], d["weights"].astype(np.float32), d["maps"])
 
     def subset(self, keep: np.ndarray) -> MapSet:
         return MapSet(self.regions.subset(keep), self.image[keep], self.weights[keep], self.maps)
