@@ -61,9 +61,9 @@ class HeadTrainConfig:
     # fabric back read through a spindle-back shape is "slats", which the world only ever made of wood, metal or
     # plastic. Without the swap the head learns that a group rules out categories whatever the pixels show.
     context_noise: float = 0.0
-    # Share of training regions whose shallow maps' columns (``DescriptorLayout.texture``) are set to the training mean: a real
-    # photo's fine texture is where it differs most from the world's (dark velvet reads as leather from those
-    # columns alone, docs/ablations.md), so the head should not need them to decide.
+    # Share of training regions whose shallow maps' columns (``DescriptorLayout.texture``) are set to the training
+    # mean: a real photo's fine texture is where it differs most from the world's (dark velvet reads as leather from
+    # those columns alone, docs/ablations.md), so the head should not need them to decide.
     texture_dropout: float = 0.0
     weights: LossWeights = field(default_factory=LossWeights)
     triplets_per_reference: int = 8
