@@ -79,7 +79,7 @@ class MapSet:
         regions = FeatureSet.load(path)
         if regions.layout != LITE0:  # the top stage is Lite0's blocks, and S32 its columns
             raise ValueError(f"{path}: fine-tuning takes descriptors read with the shared Lite0 backbone, not "
-                             f"{regions.meta['config']['backbone']}")
+                             f"{regions.backbone}")
         with np.load(path) as d:
             return cls(regions, d["image"], d["weights"].astype(np.float32), d["maps"])
 

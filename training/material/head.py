@@ -164,9 +164,14 @@ class FeatureSet:
         return len(self.material)
 
     @property
+    def backbone(self) -> str:
+        """The backbone variant the descriptors were read with (records older than the choice: lite0)."""
+        return self.meta.get("config", {}).get("backbone", "lite0")
+
+    @property
     def layout(self) -> DescriptorLayout:
         """Where the blocks sit in these descriptors: the backbone they were computed with decides."""
-        return DescriptorLayout.of(self.meta.get("config", {}).get("backbone", "lite0"))
+        return DescriptorLayout.of(self.backbone)
 
 
 # The groups a shape's label can put on a photographed part made another way: a sofa's padded back read as a

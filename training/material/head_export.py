@@ -69,10 +69,10 @@ def _features_seconds(run_dir: Path) -> float | None:
 
 def copy_backbone_file(src: Path, dest: Path) -> None:
     """The backbone's ONNX file, golden files and sidecar under ``dest``'s name (its sidecar names them)."""
-    for path, target in zip([src, *golden_paths(src)], [dest, *golden_paths(dest)]):
+    golden_in, golden_out = golden_paths(dest)
+    for path, target in zip([src, *golden_paths(src)], [dest, golden_in, golden_out]):
         shutil.copy2(path, target)
     sidecar = json.loads(sidecar_path(src).read_text())
-    golden_in, golden_out = golden_paths(dest)
     sidecar.update(model=dest.stem, onnx=dest.name)
     sidecar["golden"] = {**sidecar["golden"], "input": golden_in.name, "output": golden_out.name}
     write_json(sidecar_path(dest), sidecar)
@@ -103,7 +103,7 @@ def export_head(
     features = test.meta.get("config", {})
     # The run's backbone is always its material_backbone.onnx; in models/ a variant other than the shared one
     # goes under its own name, which the sidecar gives the service.
-    backbone = backbone_file_stem(features.get("backbone", "lite0"))
+    backbone = backbone_file_stem(test.backbone)
     size, frame = int(features.get("backbone_size", BACKBONE_SIZE)), int(features.get("frame", 256))
     pick = np.random.default_rng(0).choice(len(test), size=min(64, len(test)), replace=False)
     inputs = test.x[np.sort(pick)].astype(np.float32)
