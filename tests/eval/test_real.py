@@ -152,6 +152,18 @@ def test_pooled_figures_and_the_section_replace_an_earlier_one():
     assert appended.startswith("# Results\n\n## Real photos\n")
 
 
+def test_the_section_names_models_that_differ_from_the_tables():
+    """A model retrained after the tables were measured (say, the object mask): the real set's
+    figures are its, the tables' are the older one's, and the page says which."""
+    real = fake_real()
+    real["meta"]["models"] = {"object_mask": "a" * 64, "pose": "c" * 64, "only_here": "d" * 64}
+    same = section(real, {"object_mask": "a" * 64, "pose": "c" * 64})
+    assert not any("other versions" in line for line in same)
+    differing = "\n".join(section(real, {"object_mask": "b" * 64, "pose": "c" * 64}))
+    assert f"`object_mask` `{'a' * 12}` (`{'b' * 12}`)" in differing
+    assert "`pose`" not in differing and "only_here" not in differing
+
+
 @pytest.mark.parametrize(
     ("content", "named"),
     [

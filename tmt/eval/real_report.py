@@ -78,9 +78,20 @@ def _cells(row: dict) -> str:
     return f"{row['groups']} | {pct} | {colour} | {library} | {row['colour_groups']}"
 
 
-def section(real: dict) -> list[str]:
-    """The "Real photos" section of ``results.md`` (markdown lines, ending with a blank line)."""
+def models_differing(real_models: dict, tables_models: dict) -> dict[str, tuple[str, str]]:
+    """name -> (the real set's sha, the tables' sha) for the models the two measurements share but not
+    in the same version: the tables above were measured with the older ones."""
+    return {n: (sha, tables_models[n]) for n, sha in sorted(real_models.items()) if n in tables_models and tables_models[n] != sha}
+
+
+def section(real: dict, tables_models: dict | None = None) -> list[str]:
+    """The "Real photos" section of ``results.md`` (markdown lines, ending with a blank line).
+
+    tables_models : the models the synthetic tables were measured with (``results.json['meta']``);
+        where a version differs from the real set's, the section says so.
+    """
     m = real["meta"]
+    differing = models_differing(m.get("models", {}), tables_models or {})
     lines = [
         HEADING,
         "",
@@ -99,6 +110,17 @@ def section(real: dict) -> list[str]:
             "(else P̂_s) puts their labels (`services.colour_match`), and the library colours' column is the same materials untinted."
         ),
         "",
+        *(
+            [
+                "Measured with other versions of these models than the tables above (sha256, first 12; the tables' in "
+                "brackets): "
+                + ", ".join(f"`{n}` `{new[:12]}` (`{old[:12]}`)" for n, (new, old) in differing.items())
+                + ".",
+                "",
+            ]
+            if differing
+            else []
+        ),
         *(
             [
                 f"Refused by the pipeline ({len(real['refused'])} images; their groups count as wrong): "
@@ -265,7 +287,7 @@ def save_real(docs_dir: Path, real: dict) -> None:
     figures["real"] = real
     json_path.write_text(json.dumps(figures, indent=2) + "\n")
     text = md_path.read_text() if md_path.exists() else "# Results\n"
-    md_path.write_text(replace_section(text, section(real)))
+    md_path.write_text(replace_section(text, section(real, figures.get("meta", {}).get("models"))))
 
 
 def saved_real(docs_dir: Path) -> dict | None:

@@ -312,7 +312,7 @@ def write_markdown(path: Path, figures: dict, failures: list[dict]) -> None:
         "",
         *[f"- `{f['pair_id']}` (L2-Lab {f['image_l2_lab']:.1f}): {f['why']}." for f in failures],
         "",
-        *(section(figures["real"]) if figures.get("real") else []),
+        *(section(figures["real"], m["models"]) if figures.get("real") else []),
     ]
     path.write_text("\n".join(lines))
 
