@@ -4,8 +4,8 @@ Real photos show furniture in rooms: a wooden floor, a patterned rug, a window, 
 other furniture beside and in front, the object's own shadow. The renders' own backgrounds are
 plain, so the classic colour separation does well on them and fails on rooms. Each picture here is
 one render's object (its true mask is the answer) over a scene drawn from the material library's
-textures, with other renders as distractors behind and simple occluders in front, then the
-camera degradations the material network trains with.
+textures, with other renders as distractors behind, simple occluders in front and, in one mix, props
+standing on it (``props``), then the camera degradations the material network trains with.
 """
 
 from __future__ import annotations
@@ -19,10 +19,29 @@ import numpy as np
 
 from tmt.render.backgrounds import sample_background
 from training.material.photo_aug import photo_degrade
+from training.object_mask.props import add_props
+from training.object_mask.textures import Textures, tile
 
 SCENE_WEIGHTS = {"studio": 0.25, "room": 0.55, "clutter": 0.2}
 RECOLOUR_SHARE = 0.3  # objects drawn in another colour (_recolour)
 MAX_SIDE = 256  # composites are drawn at this longest side, then letterboxed like a photo
+
+
+@dataclass(frozen=True)
+class CompositeMix:
+    """How often each harder case is drawn."""
+
+    props: float = 0.0  # objects with vases, books, screens or people on them (props.add_props)
+    frame_fill: float = 0.2  # objects that fill or overflow the frame (crops, close-ups) ...
+    frame_fill_max: float = 1.15  # ... up to this share of the picture
+    frame_cut: float = 0.15  # objects cut by the frame's side
+
+
+# "rooms" trains the shipped mask; "rooms_props" was session 29's trial (docs/ablations.md).
+MIXES = {
+    "rooms": CompositeMix(),
+    "rooms_props": CompositeMix(props=0.35, frame_fill=0.3, frame_fill_max=1.3, frame_cut=0.25),
+}
 
 
 @dataclass
@@ -52,28 +71,6 @@ def load_cutout(colour: Path, mask: Path) -> Cutout:
     return Cutout(rgb[y0:y1, x0:x1], alpha[y0:y1, x0:x1])
 
 
-class Textures:
-    """The library's albedo maps (tileable), by category, for floors, rugs, walls and curtains."""
-
-    def __init__(self, library) -> None:
-        self.by_category: dict[str, list[np.ndarray]] = {}
-        for spec in library.specs:
-            self.by_category.setdefault(spec.category, []).append(library.maps(spec.id).base_color)
-
-    def pick(self, rng: np.random.Generator, category: str | None = None) -> np.ndarray:
-        category = category or str(rng.choice(sorted(self.by_category)))
-        maps = self.by_category[category]
-        return maps[int(rng.integers(len(maps)))]
-
-
-def _tile(texture: np.ndarray, h: int, w: int, scale: float) -> np.ndarray:
-    """The texture repeated over (h, w) at ``scale`` (its side in output pixels)."""
-    side = max(4, round(scale))
-    small = cv2.resize(texture, (side, side), interpolation=cv2.INTER_AREA)
-    reps = (h // side + 2, w // side + 2, 1)
-    return np.tile(small, reps)[:h, :w].astype(np.float32)
-
-
 def _floor(rng, textures: Textures, h: int, w: int, horizon: int) -> np.ndarray:
     """A floor plane seen in perspective: a texture warped onto the trapezoid below the horizon."""
     kind = rng.choice(["wood", "fabric", "tiles", "plain"], p=[0.5, 0.25, 0.15, 0.1])
@@ -89,7 +86,7 @@ def _floor(rng, textures: Textures, h: int, w: int, horizon: int) -> np.ndarray:
     elif kind == "plain":
         plane = np.full((side, side, 3), rng.uniform(60, 200, 3), np.float32)
     else:
-        plane = _tile(textures.pick(rng, "wood" if kind == "wood" else "fabric"), side, side, rng.uniform(60, 200))
+        plane = tile(textures.pick(rng, "wood" if kind == "wood" else "fabric"), side, side, rng.uniform(60, 200))
     depth = rng.uniform(0.15, 0.45)  # how much the far edge shrinks: the camera's height over the floor
     src = np.float32([[0, 0], [side, 0], [side, side], [0, side]])
     spread = w * rng.uniform(0.3, 1.2)
@@ -102,7 +99,7 @@ def _floor(rng, textures: Textures, h: int, w: int, horizon: int) -> np.ndarray:
 def _rug(rng, textures: Textures, image: np.ndarray, horizon: int) -> None:
     """A patterned rug on the floor, often brighter and more colourful than anything else."""
     h, w = image.shape[:2]
-    pattern = _tile(textures.pick(rng, "fabric"), h, w, rng.uniform(20, 120))
+    pattern = tile(textures.pick(rng, "fabric"), h, w, rng.uniform(20, 120))
     if rng.random() < 0.6:  # bold colours: stripes or blobs of saturated hues
         blobs = rng.uniform(0, 255, (int(rng.integers(3, 9)), int(rng.integers(3, 9)), 3)).astype(np.float32)
         interp = cv2.INTER_NEAREST if rng.random() < 0.5 else cv2.INTER_CUBIC
@@ -124,7 +121,7 @@ def _wall(rng, textures: Textures, h: int, w: int) -> np.ndarray:
     wall = np.empty((h, w, 3), np.float32)
     wall[:] = colour
     if rng.random() < 0.35:  # plaster, wallpaper or panelling
-        texture = _tile(textures.pick(rng), h, w, rng.uniform(30, 160))
+        texture = tile(textures.pick(rng), h, w, rng.uniform(30, 160))
         wall = wall * 0.6 + texture * 0.4
     y = np.linspace(0, 1, h, dtype=np.float32)[:, None, None]
     x = np.linspace(-1, 1, w, dtype=np.float32)[None, :, None]
@@ -144,7 +141,7 @@ def _wall_things(rng, textures: Textures, image: np.ndarray, horizon: int) -> No
         if kind == "curtain":
             y0, bh = 0, horizon + int(rng.uniform(0, 0.1) * h)
             folds = 0.75 + 0.25 * np.sin(np.linspace(0, rng.uniform(8, 30), max(bw, 1)))[None, :, None]
-            patch = _tile(textures.pick(rng, "fabric"), bh, max(bw, 1), rng.uniform(20, 80)) * folds
+            patch = tile(textures.pick(rng, "fabric"), bh, max(bw, 1), rng.uniform(20, 80)) * folds
         elif kind == "window":
             patch = np.full((bh, max(bw, 1), 3), rng.uniform(215, 255), np.float32)
             patch += rng.normal(0, 8, (1, 1, 3)).astype(np.float32)
@@ -157,7 +154,7 @@ def _wall_things(rng, textures: Textures, image: np.ndarray, horizon: int) -> No
             frame = max(1, int(0.06 * min(bw, bh)))
             patch[:frame], patch[-frame:], patch[:, :frame], patch[:, -frame:] = (rng.uniform(10, 240),) * 4
         else:  # a shelf with things on it
-            patch = _tile(textures.pick(rng, "wood"), max(bh // 6, 3), max(bw, 1), rng.uniform(20, 80))
+            patch = tile(textures.pick(rng, "wood"), max(bh // 6, 3), max(bw, 1), rng.uniform(20, 80))
             bh = patch.shape[0]
         ys, xs = slice(max(y0, 0), min(y0 + bh, h)), slice(max(x0, 0), min(x0 + bw, w))
         if ys.stop > ys.start and xs.stop > xs.start:
@@ -242,7 +239,7 @@ def _occluder(rng, textures: Textures, image: np.ndarray, mask: np.ndarray) -> N
     else:
         cv2.rectangle(shape, (cx - rw // 2, cy - rh // 2), (cx + rw // 2, cy + rh // 2), 1, -1)
     m = shape.astype(bool)
-    image[m] = _tile(textures.pick(rng), h, w, rng.uniform(20, 100))[m] * rng.uniform(0.5, 1.1)
+    image[m] = tile(textures.pick(rng), h, w, rng.uniform(20, 100))[m] * rng.uniform(0.5, 1.1)
     mask[m] = 0.0
 
 
@@ -255,7 +252,7 @@ def _scene(rng, textures: Textures, h: int, w: int) -> tuple[np.ndarray, int, st
         _, square = sample_background(rng, max(h, w), "clutter")
         image = square[:h, :w].astype(np.float32)
         for _ in range(int(rng.integers(2, 7))):  # out-of-focus textured things
-            patch = _tile(textures.pick(rng), h, w, rng.uniform(20, 120))
+            patch = tile(textures.pick(rng), h, w, rng.uniform(20, 120))
             blob = np.zeros((h, w), np.float32)
             cv2.ellipse(blob, (int(rng.uniform(0, w)), int(rng.uniform(0, h))),
                         (int(rng.uniform(0.05, 0.3) * w), int(rng.uniform(0.05, 0.3) * h)), 0, 0, 360, 1.0, -1)
@@ -270,7 +267,9 @@ def _scene(rng, textures: Textures, h: int, w: int) -> tuple[np.ndarray, int, st
     return image, horizon, kind
 
 
-def make_composite(rng: np.random.Generator, cutouts, textures: Textures) -> tuple[np.ndarray, np.ndarray, dict]:
+def make_composite(
+    rng: np.random.Generator, cutouts, textures: Textures, mix: CompositeMix = MIXES["rooms"]
+) -> tuple[np.ndarray, np.ndarray, dict]:
     """One training picture: (h, w, 3) uint8, the object's (h, w) float32 alpha, and what was drawn.
 
     ``cutouts(rng) -> Cutout`` draws a random render's object.
@@ -281,19 +280,19 @@ def make_composite(rng: np.random.Generator, cutouts, textures: Textures) -> tup
     obj = _recolour(rng, cutouts(rng))
     oh, ow = obj.rgb.shape[:2]
     # The object's size: its box fills 35-95 % of the picture along its tighter direction.
-    fill = rng.uniform(0.35, 0.95) if rng.random() < 0.8 else rng.uniform(0.95, 1.15)  # some fill the frame
+    fill = rng.uniform(0.35, 0.95) if rng.random() < 1 - mix.frame_fill else rng.uniform(0.95, mix.frame_fill_max)
     size = int(fill * min(h, w * oh / ow))
     size = max(size, 16)
     ow_px = int(size * ow / oh)
-    if rng.random() < 0.15:  # cut by the frame
-        x = int(rng.uniform(-0.1 * ow_px, w - 0.9 * ow_px))
+    if rng.random() < mix.frame_cut:  # cut by the frame
+        x = int(rng.uniform(*sorted((-0.1 * ow_px, w - 0.9 * ow_px))))  # wider than the frame: either side cut
     else:  # near the centre, as photographers frame
         x = int((w - ow_px) / 2 + rng.normal(0, 0.15) * max(w - ow_px, 1))
     low, high = (max(horizon, size), h + 0.05 * size) if kind == "room" else (size, h + 1)
     y_bottom = int(rng.uniform(min(low, high - 1), high))  # a frame-filling object reaches the bottom
     y = min(y_bottom, h + size // 10) - size
     y = max(y, -size // 10)
-    drawn = {"scene": kind, "fill": round(float(fill), 3), "distractors": 0, "occluder": False}
+    drawn = {"scene": kind, "fill": round(float(fill), 3), "distractors": 0, "occluder": False, "props": 0}
     for _ in range(int(rng.integers(0, 4)) if kind == "room" else 0):  # other furniture behind
         other = cutouts(rng)
         # Smaller and off to a side: the photo's subject is the big, central piece.
@@ -307,6 +306,8 @@ def make_composite(rng: np.random.Generator, cutouts, textures: Textures) -> tup
     if kind != "studio" or rng.random() < 0.7:
         _shadow(rng, image, alpha)
     alpha = _paste(image, obj, x, y, size)
+    if mix.props and rng.random() < mix.props:
+        drawn["props"] = add_props(rng, textures, image, alpha)
     if kind == "room" and rng.random() < 0.25:
         _occluder(rng, textures, image, alpha)
         drawn["occluder"] = True

@@ -34,7 +34,7 @@ from training.common import (
     sidecar_path,
     write_json,
 )
-from training.object_mask.composites import Textures, load_cutout, make_composite, render_paths
+from training.object_mask.composites import MIXES, Textures, load_cutout, make_composite, render_paths
 from training.object_mask.model import INPUT_NAMES, OUTPUT_NAMES, MaskDecoder
 
 GRID = 56
@@ -49,13 +49,13 @@ def _target(alpha: np.ndarray, box) -> np.ndarray:
     return cv2.resize(square, (GRID, GRID), interpolation=cv2.INTER_AREA)
 
 
-def build_chunk(path: Path, seed: int, count: int, paths, textures, backbone, keep_images: bool) -> None:
+def build_chunk(path: Path, seed: int, count: int, paths, textures, backbone, keep_images: bool, mix: str) -> None:
     rng = np.random.default_rng(seed)
     cut = lambda r: load_cutout(*paths[int(r.integers(len(paths)))])
     maps = {n: [] for n in INPUT_NAMES}
     targets, images, alphas = [], [], []
     for _ in range(count):
-        rgb, alpha, _ = make_composite(rng, cut, textures)
+        rgb, alpha, _ = make_composite(rng, cut, textures, MIXES[mix])
         square, box = letterbox(rgb)
         out = backbone.run(image=backbone_input(square))
         for n in INPUT_NAMES:
@@ -70,7 +70,7 @@ def build_chunk(path: Path, seed: int, count: int, paths, textures, backbone, ke
     np.savez(path, target=np.stack(targets).astype(np.float16), **{n: np.stack(v) for n, v in maps.items()}, **extra)
 
 
-def cached_split(out: Path, split: str, count: int, seed: int, data_root: str, state: dict) -> dict:
+def cached_split(out: Path, split: str, count: int, seed: int, data_root: str, state: dict, mix: str) -> dict:
     """All chunks of a split (built where missing), concatenated."""
     chunks = []
     for k in range(0, count, CHUNK):
@@ -84,7 +84,7 @@ def cached_split(out: Path, split: str, count: int, seed: int, data_root: str, s
             path.parent.mkdir(parents=True, exist_ok=True)
             t0 = time.time()
             build_chunk(path, seed * 100_003 + k, min(CHUNK, count - k), state[split], state["textures"],
-                        state["backbone"], keep_images=split != "train")
+                        state["backbone"], keep_images=split != "train", mix=mix)
             print(f"{split} chunk {k // CHUNK}: {time.time() - t0:.0f} s", flush=True)
         chunks.append(dict(np.load(path, allow_pickle=split != "train")))
     return {key: np.concatenate([c[key] for c in chunks]) for key in chunks[0]}
@@ -141,6 +141,7 @@ def main(argv=None) -> int:
     parser.add_argument("--epochs", type=int, default=12)
     parser.add_argument("--seed", type=int, default=3)
     parser.add_argument("--data", default="data")
+    parser.add_argument("--mix", choices=sorted(MIXES), default="rooms", help="how often the harder cases are drawn")
     parser.add_argument("--out", type=Path, default=Path("runs/object_mask"))
     parser.add_argument("--export", type=Path, default=None, help="write the ONNX head and its sidecar here")
     parser.add_argument("--from-checkpoint", action="store_true",
@@ -152,12 +153,12 @@ def main(argv=None) -> int:
 
     t0 = time.time()
     state: dict = {}
-    val = cached_split(args.out, "val", args.val, args.seed + 1, args.data, state)
+    val = cached_split(args.out, "val", args.val, args.seed + 1, args.data, state, args.mix)
     model = MaskDecoder()
     if args.from_checkpoint:
         checkpoint = torch.load(args.out / "object_mask.pt")
         return _measure_and_export(model, checkpoint, val, args, checkpoint.get("data_s", 0.0))
-    train = cached_split(args.out, "train", args.train, args.seed, args.data, state)
+    train = cached_split(args.out, "train", args.train, args.seed, args.data, state, args.mix)
     data_s = time.time() - t0
     print(f"data: {len(train['target'])} training composites, {len(val['target'])} held-out, {data_s:.0f} s", flush=True)
     opt = torch.optim.AdamW(model.parameters(), lr=2e-3, weight_decay=1e-4)
@@ -241,7 +242,7 @@ def export(model: MaskDecoder, val: dict, metrics: dict, args) -> None:
         "golden": {"input": golden_in.name, "output": golden_out.name, "what": "the backbone maps of one held-out composite",
                    "object_share": round(float((golden > 0).mean()), 4)},
         "training": {"command": f"python -m training.object_mask --train {args.train} --val {args.val} --epochs {args.epochs} "
-                                f"--seed {args.seed} --out {args.out} --export {args.export}",
+                                f"--seed {args.seed} --data {args.data} --mix {args.mix} --out {args.out} --export {args.export}",
                      "steps": metrics["steps"], "train_s": metrics["wall_s"]["train"], "data_s": metrics["wall_s"]["data"]},
     }
     write_json(sidecar_path(args.export), sidecar)
