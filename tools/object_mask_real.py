@@ -32,11 +32,10 @@ def kept_share(mask: np.ndarray, boxes) -> float:
 
 def main(models_dir: str = "models") -> int:
     probability = objectness(load_model("material_backbone", models_dir), load_model("object_mask", models_dir))
-    masks: dict[str, np.ndarray] = {}
-    mask_of = lambda name: masks.setdefault(name, separate_object(load_photo(REAL / name), probability))
     boxes = json.loads((REAL / "on_object_boxes.json").read_text())
-    things = {Path(n).stem: kept_share(mask_of(n), b) for n, b in boxes["not_object"].items()}
-    uncovered = {Path(n).stem: kept_share(mask_of(n), b) for n, b in boxes["object"].items()}
+    masks = {name: separate_object(load_photo(REAL / name), probability) for name in boxes["not_object"]}  # once a photo
+    things = {Path(n).stem: kept_share(masks[n], b) for n, b in boxes["not_object"].items()}
+    uncovered = {Path(n).stem: kept_share(masks[n], b) for n, b in boxes["object"].items()}
     for title, scores in (("things on the object, kept", things), ("the uncovered object, kept", uncovered)):
         print(f"{title}: mean {np.mean(list(scores.values())):.3f} ({', '.join(f'{k} {v:.2f}' for k, v in scores.items())})")
     return 0
