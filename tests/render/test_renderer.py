@@ -108,3 +108,37 @@ def test_the_same_parts_reuse_the_scene_and_other_materials_rebuild_it(library):
         assert r._scene is not scene
         other, _ = r.render_color(cam, sample_rig(np.random.default_rng(0), "studio"))
         assert np.abs(first.astype(int) - other.astype(int)).mean() > 1.0
+
+
+def test_parts_share_their_materials_maps_and_a_tint_draws_as_the_tinted_map(library):
+    """Two parts in one material upload its three maps once (pyrender deep-copied them per part), and a tint
+    that clips no texel is the shader's base colour factor on the shared map: it draws what the GLB's
+    tinted map draws, within rounding, without a map of its own."""
+    from tmt.materials.noise import srgb_to_linear
+    from tmt.materials.render import tinted_material, to_pyrender_material
+    from tmt.shapes import generate_shape
+
+    parts = generate_shape("table", seed=1).parts[:2]
+    centre = tuple(float(v) for v in parts[0].mesh.bounds.mean(axis=0))
+    cam = Camera(azimuth_deg=20.0, elevation_deg=15.0, distance=3.0, fov_deg=40.0, target=centre)
+    rig = sample_rig(np.random.default_rng(0), "studio")
+    wood = library.by_category("wood")[0].id
+    spec, maps = library.specs[wood], library.maps(wood)
+    tint = (0.8, 0.6, 0.5)
+    with ShapeRenderer(96, library) as r:
+        r.set_shape([RenderPart(f"p{i}", 1, p.mesh, wood, tint) for i, p in enumerate(parts)])
+        textures = {t for node, _ in r._part_nodes for prim in node.mesh.primitives for t in prim.material.textures}
+        assert len(textures) == 3
+        shared, _ = r.render_color(cam, rig)
+        as_map = to_pyrender_material(spec, maps, tint)  # the map scaled as the GLB carries it
+        for node, _ in r._part_nodes:
+            for prim in node.mesh.primitives:
+                prim.material = as_map
+        mapped, _ = r.render_color(cam, rig)
+    assert (shared[..., 3] > 0).mean() > 0.05
+    assert np.abs(shared.astype(int) - mapped.astype(int)).max() <= 3
+    plain = to_pyrender_material(spec, maps)
+    assert tinted_material(plain, maps, tint).baseColorTexture is plain.baseColorTexture
+    brightest = float(srgb_to_linear(maps.base_color.max() / 255.0))
+    bright = tinted_material(plain, maps, (1.2 / brightest,) * 3)  # clips: the scaled map of its own
+    assert bright.baseColorTexture is not plain.baseColorTexture and bright.baseColorFactor[0] == 1.0

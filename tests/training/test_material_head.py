@@ -524,3 +524,23 @@ def test_predictors_fine_tuned_on_translated_training_pairs(run, tmp_path, libra
     rgb[80:180, 60:200] = (140, 90, 50)
     probs = predict_regions(model, rgb, None, [mask], category="chair", labels=["chair/chair_seat"])
     assert probs.shape == (1, len(library.specs)) and probs.sum() == pytest.approx(1.0, abs=1e-4)
+
+
+def test_region_colours_are_the_same_whether_or_not_the_masks_tile_the_image():
+    """Regions at a size that divides the image's are counted block by block; other sizes are brought to the
+    image's size first. Both are each region's own pixels on the object."""
+    rng = np.random.default_rng(3)
+    rgb = cv2.GaussianBlur(rng.integers(0, 256, (240, 240, 3), dtype=np.uint8), (9, 9), 3)
+    object_mask = np.zeros((240, 240), bool)
+    object_mask[30:200, 50:210] = True
+    coarse = rng.integers(0, 5, (60, 60))
+    tiled = np.stack([coarse == i for i in range(5)])  # 60 px: each pixel a 4 x 4 block
+    upsampled = np.stack([cv2.resize(m.astype(np.uint8), (240, 240), interpolation=cv2.INTER_NEAREST) > 0 for m in tiled])
+    untiled = np.stack([cv2.resize(m.astype(np.uint8), (70, 70), interpolation=cv2.INTER_NEAREST) > 0 for m in tiled])
+    expected = []
+    for region in (upsampled & object_mask[None]):
+        lab = to_lab(rgb)[region]
+        expected.append(np.concatenate([lab.mean(0), lab.std(0)]))
+    np.testing.assert_allclose(region_colours(rgb, tiled, object_mask), expected, atol=2e-3)
+    by_size = region_colours(rgb, untiled, object_mask)
+    assert by_size.shape == (5, 6) and np.abs(by_size - np.array(expected)).max() < 5  # 70 px masks are coarser

@@ -182,6 +182,8 @@ class ShapeRenderer:
         for part in parts:
             material, tile = self._material(part.material_id, part.tint)
             mesh = pyrender.Mesh.from_trimesh(_metric_uv_mesh(part.mesh, tile), material=material, smooth=True)
+            for primitive in mesh.primitives:  # from_trimesh deep-copies the material, maps and all: each part's
+                primitive.material = material  # copy was uploaded again (33 maps for 4 materials on 11 parts)
             self._part_nodes.append((self._scene.add(mesh, name=part.name), part))
         self._light_nodes = []
         self._camera_node = None

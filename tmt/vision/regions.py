@@ -82,14 +82,40 @@ def to_lab(rgb: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(flat, cv2.COLOR_RGB2LAB).reshape(rgb.shape)
 
 
-def colour_stats(rgb: np.ndarray, masks: np.ndarray) -> np.ndarray:
-    """Lab mean and standard deviation under each mask: (S, S, 3) uint8, (R, S, S) bool -> (R, 6) float32."""
-    lab = to_lab(rgb).reshape(-1, 3)
-    out = np.zeros((len(masks), 6), np.float32)
-    for i, mask in enumerate(masks):
-        values = lab[mask.reshape(-1)]
-        if len(values):
-            out[i, :3], out[i, 3:] = values.mean(0), values.std(0)
+def colour_stats(rgb: np.ndarray, masks: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
+    """Lab mean and standard deviation under each mask: (H, H, 3) uint8, (R, S, S) bool -> (R, 6) float32.
+
+    S divides H: each mask pixel stands for the k x k block of image pixels a nearest-neighbour upsampling gives
+    it (k = H / S), so the masks are never upsampled (24 regions at 512 px were 24 passes over 262k pixels).
+    ``keep``: (H, H) bool, the image pixels counted (all when None). A mask with no pixel counted gets zeros.
+    """
+    moments = _block_moments(to_lab(rgb), keep, masks.shape[1])
+    weights = masks.reshape(len(masks), -1).astype(np.float64)
+    return _stats_from_sums(weights @ moments)
+
+
+def _block_moments(lab: np.ndarray, keep: np.ndarray | None, cells: int) -> np.ndarray:
+    """(cells * cells, 7) float64: per block of an (H, H, 3) Lab image, the count of pixels kept, their Lab sum
+    and their Lab² sum."""
+    size = lab.shape[0]
+    if size % cells:
+        raise ValueError(f"masks of {cells} px do not tile an image of {size} px")
+    count = np.ones((size, size), np.float32) if keep is None else keep.astype(np.float32)
+    kept = lab if keep is None else lab * count[..., None]
+    planes = [count, kept, kept * lab]  # count is 0 or 1: kept * lab is lab² counted
+    if cells != size:  # an area resize by a whole factor is the block mean; times k² the block sum
+        planes = [cv2.resize(p, (cells, cells), interpolation=cv2.INTER_AREA) * (size // cells) ** 2 for p in planes]
+    return np.concatenate([p.reshape(cells * cells, -1) for p in planes], axis=1).astype(np.float64)
+
+
+def _stats_from_sums(sums: np.ndarray) -> np.ndarray:
+    """(R, 7) count, Lab sum, Lab² sum -> (R, 6) float32 Lab mean and std (zeros where the count is 0)."""
+    out = np.zeros((len(sums), 6), np.float32)
+    n = sums[:, 0]
+    some = n > 0
+    mean = sums[some, 1:4] / n[some, None]
+    out[some, :3] = mean
+    out[some, 3:] = np.sqrt(np.maximum(sums[some, 4:7] / n[some, None] - mean * mean, 0.0))
     return out
 
 
@@ -133,18 +159,20 @@ def part_context(category: str, labels: Sequence[str | None]) -> np.ndarray:
 def region_colours(rgb: np.ndarray, masks: np.ndarray, object_mask: np.ndarray | None = None) -> np.ndarray:
     """Lab mean and std of each region on the object's own pixels, at the image's full resolution.
 
-    Regions live at the translation's size (128 px) and the framed image has twice that: each mask is
-    upsampled to the image and kept to the object mask, so a thin leg's colour is the leg's pixels,
-    not the leg averaged down with the white around it. A region with no object pixel keeps its own.
+    Regions live at the translation's size (128 px) and the framed image has twice that: each region pixel
+    stands for its block of image pixels, of which the object mask's are counted, so a thin leg's colour is the
+    leg's pixels, not the leg averaged down with the white around it. A region with no object pixel keeps its own.
     """
-    size = rgb.shape[0]
-    regions = np.stack([resize_mask(m, size) for m in masks])
-    if object_mask is not None:
-        kept = regions & resize_mask(object_mask, size)[None]
-        empty = ~kept.reshape(len(kept), -1).any(1)
-        kept[empty] = regions[empty]
-        regions = kept
-    return colour_stats(rgb, regions)
+    size, cells = rgb.shape[0], masks.shape[1]
+    if size % cells:  # the masks do not tile the image: bring them to its size
+        masks, cells = np.stack([resize_mask(m, size) for m in masks]), size
+    weights = masks.reshape(len(masks), -1).astype(np.float64)
+    lab = to_lab(rgb)
+    own = weights @ _block_moments(lab, None, cells)
+    if object_mask is None:
+        return _stats_from_sums(own)
+    kept = weights @ _block_moments(lab, resize_mask(object_mask, size), cells)
+    return _stats_from_sums(np.where(kept[:, :1] > 0, kept, own))
 
 
 def photo_detail(source_side: float, frame: int) -> float:
