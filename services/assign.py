@@ -15,6 +15,7 @@ never fabric, casters never wood, a mattress is cloth) and its readings give tho
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -50,6 +51,15 @@ LONE_POSE_PROJECTION = 1.0
 # back fabric. Backs, seats and arms are left free: PartNet labels a part's structure, and a back built of frame
 # bars may still be covered in the photo's upholstery (measured in docs/ablations.md, session 23).
 WORLD_SUPPORT = {"chair": ("chair/chair_base",), "table": ("table",), "bed": ("bed/bed_unit/bed_sleep_area",)}
+# Words furniture files name a covered part with (Khronos' `SheenChair_fabric`, `GlamVelvetSofa_fabric`): such a
+# part is upholstered, fabric or leather, whatever its geometry reads as; the photo says which and its colour.
+COVERING_WORDS = frozenset({"fabric", "leather", "velvet", "upholstery", "upholstered", "textile", "cloth", "suede"})
+
+
+def named_upholstered(name: str) -> bool:
+    """A cushion (``is_padded``), or a name with a covering word as one of its words: ``seat_fabric`` and
+    ``Sofa_Leather`` are, ``SheenWoodLeatherSofa_wood`` (a model's name run together) is not."""
+    return is_padded(name) or not COVERING_WORDS.isdisjoint(re.split(r"[^a-z]+", name.lower()))
 
 
 @dataclass
@@ -83,12 +93,13 @@ def _within_support(
 ) -> np.ndarray:
     """``probs`` with the materials of categories the part never has set to zero and the rest scaled to the same
     total; unchanged when those hold (almost) nothing, so a part is never left without a material. A cushion (by
-    its name, as the generator names its padded parts) is fabric or leather wherever it sits; other parts keep to
+    its name, as the generator names its padded parts) or a part its file names after a covering
+    (``named_upholstered``) is fabric or leather wherever it sits; other parts keep to
     their group's categories under ``WORLD_SUPPORT``. ``material_category`` indexes ``MATERIAL_CATEGORIES`` (the
     heads' sidecars list them in that order)."""
     if material_category is None:
         return probs
-    if is_padded(name):  # upholstered whatever its label, as every padded part of the world
+    if named_upholstered(name):  # upholstered whatever its label, as every padded part of the world
         support = PADDED_CATEGORIES
     elif label.startswith(WORLD_SUPPORT.get(category, ())):
         support = category_support(category, material_group(category, label))

@@ -113,3 +113,21 @@ def test_a_cushion_is_fabric_or_leather_whatever_its_label():
     )
     assert CATEGORY[bare.material_id] == WOOD
     assert cushion.material_id == 5 and cushion.confidence == pytest.approx(1.0)
+
+
+def test_a_part_its_file_names_after_a_covering_is_upholstered():
+    """Furniture files often name the covered part after its material (Khronos' GlamVelvetSofa_fabric): read as
+    wood from a poor cut-out, it still comes back its best fabric or leather. A model's name run together with
+    a covering word in it names nothing."""
+    from services.assign import named_upholstered
+
+    reading = np.array([0.2, 0.2, 0.15, 0.05, 0.15, 0.25])  # woods 0.6, cast iron 0.15, fabric 0.25
+    seat = "chair/chair_seat/seat_frame/seat_holistic_frame"
+    regions = {seat: [RegionPrediction(reading, 100)]}
+    plain, covered = assign_parts(
+        "chair", [("GlamVelvetSofa_body", seat), ("GlamVelvetSofa_fabric", seat)], regions, {}, material_category=CATEGORY
+    )
+    assert CATEGORY[plain.material_id] == WOOD
+    assert covered.material_id == 5 and covered.confidence == pytest.approx(1.0)
+    assert named_upholstered("Sofa_Leather.001") and named_upholstered("seat-velvet") and named_upholstered("arm cushion")
+    assert not named_upholstered("SheenWoodLeatherSofa_wood") and not named_upholstered("GlamVelvetSofa_legs")
