@@ -114,13 +114,12 @@ def test_tmt_eval_end_to_end_writes_the_results_page(tmp_path):
     assert set(figures["meta"]["missing"]) == {
         "material_setting1",
         "material_setting2",
-        "material_256",
         "material_exemplar_nolc",
         "material_exemplar",
         "material_projection_nolc",
     }
     assert figures["table1"]["setting1"]["mat_acc"] is None
-    for row in ("setting3", "colour_nn", "most_common"):
+    for row in ("setting3", "setting3_256", "colour_nn", "most_common"):  # setting3_256: the committed material_256
         assert figures["table1"][row]["parts"] > 0
     assert figures["table2"]["exemplar_pair"]["before"]["parts"] > 0
     assert figures["table2"]["exemplar_pair"]["finetuned_lc"]["mat_acc"] is None

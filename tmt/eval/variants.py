@@ -1,11 +1,11 @@
 """The ablation networks that are not committed (60 MB budget): exported from their training runs.
 
-Table 1 compares the material head trained with Settings 1, 2 and 3; only Setting 3 ships
-(``models/material.onnx``). ``make models-material`` trains all three into ``runs/material/``; the
-other two are exported here into ``out/eval/variants/``; without their checkpoints (or torch) their
-rows read "not available". Table 2's predictors fine-tuned on translated pairs come from
-``tmt train material-pairs`` (``runs/material-pairs/``) the same way, but for the projection predictor
-fine-tuned with L_c, which the pipeline reads (``models/material_projection.onnx``).
+Table 1 compares the material head trained with Settings 1, 2 and 3; only Setting 3 ships (``models/material.onnx``,
+and at the 256 px frame ``models/material_256.onnx``). Settings 1 and 2 come from ``runs/material-hr/`` (``make
+models-material``), exported here into ``out/eval/variants/``; without their checkpoints (or torch) their rows
+read "not available". Table 2's predictors fine-tuned on translated pairs come from ``tmt train material-pairs``
+(``runs/material-pairs/``) the same way, but for the projection predictor fine-tuned with L_c, which the pipeline
+reads (``models/material_projection.onnx``).
 """
 
 from __future__ import annotations
@@ -16,11 +16,12 @@ from pathlib import Path
 VARIANT_RUNS = {
     "material_setting1": ("material-hr/setting1/model.pt", "material-hr"),
     "material_setting2": ("material-hr/setting2/model.pt", "material-hr"),
-    "material_256": ("material/setting3/model.pt", "material"),
     "material_exemplar_nolc": ("material-pairs/exemplar_nolc/model.pt", "material"),
     "material_exemplar": ("material-pairs/exemplar/model.pt", "material"),
     "material_projection_nolc": ("material-pairs/projection_nolc/model.pt", "material"),
-}  # material_projection (with L_c) is committed: the pipeline's projection predictor
+}  # committed, so measured as shipped: material_projection (with L_c), the pipeline's projection predictor, and
+# material_256 (Setting 3 at the 256 px frame, runs/material's head), which the pipeline reads beside material;
+# a retrained copy exported under the same name would stand in for the shipped file in every row that reads it
 
 
 def export_variants(runs_dir: Path, out_dir: Path, log=print) -> tuple[dict[str, Path], dict[str, str]]:
