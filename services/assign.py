@@ -56,10 +56,27 @@ WORLD_SUPPORT = {"chair": ("chair/chair_base",), "table": ("table",), "bed": ("b
 COVERING_WORDS = frozenset({"fabric", "leather", "velvet", "upholstery", "upholstered", "textile", "cloth", "suede"})
 
 
+# And the words for a rigid part (`SheenChair_wood`, `legs_metal`): wood, metal or plastic, never upholstery, the
+# photo saying which of the three.
+RIGID_WORDS = frozenset({"wood", "wooden", "timber", "metal", "steel", "iron", "aluminium", "aluminum", "chrome", "plastic"})
+RIGID_CATEGORIES = ("wood", "metal", "plastic")
+
+
+def _name_words(name: str) -> set[str]:
+    """A name's words, split at everything but letters and not inside a run of letters: ``SheenChair_wood`` is
+    ``sheenchair`` and ``wood``, so a model's name (``GlamVelvetSofa``) is one word and names no material."""
+    return set(re.split(r"[^a-z]+", name.lower()))
+
+
 def named_upholstered(name: str) -> bool:
     """A cushion (``is_padded``), or a name with a covering word as one of its words: ``seat_fabric`` and
     ``Sofa_Leather`` are, ``SheenWoodLeatherSofa_wood`` (a model's name run together) is not."""
-    return is_padded(name) or not COVERING_WORDS.isdisjoint(re.split(r"[^a-z]+", name.lower()))
+    return is_padded(name) or not COVERING_WORDS.isdisjoint(_name_words(name))
+
+
+def named_rigid(name: str) -> bool:
+    """A name with a rigid material's word as one of its words (``SheenChair_wood``, ``frame-steel``)."""
+    return not RIGID_WORDS.isdisjoint(_name_words(name))
 
 
 @dataclass
@@ -95,7 +112,8 @@ def _within_support(
     total; unchanged when those hold (almost) nothing, so a part is never left without a material. A cushion (by
     its name, as the generator names its padded parts) or a part its file names after a covering
     (``named_upholstered``) is fabric or leather wherever it sits; other parts keep to
-    their group's categories under ``WORLD_SUPPORT``. ``material_category`` indexes ``MATERIAL_CATEGORIES`` (the
+    their group's categories under ``WORLD_SUPPORT``, else, when their file names them after a rigid material
+    (``named_rigid``), to wood, metal or plastic. ``material_category`` indexes ``MATERIAL_CATEGORIES`` (the
     heads' sidecars list them in that order)."""
     if material_category is None:
         return probs
@@ -103,6 +121,8 @@ def _within_support(
         support = PADDED_CATEGORIES
     elif label.startswith(WORLD_SUPPORT.get(category, ())):
         support = category_support(category, material_group(category, label))
+    elif named_rigid(name):  # a back frame its file calls wood is not the photo's upholstery
+        support = RIGID_CATEGORIES
     else:
         return probs
     allowed = [MATERIAL_CATEGORIES.index(c) for c in support]

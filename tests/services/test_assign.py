@@ -131,3 +131,19 @@ def test_a_part_its_file_names_after_a_covering_is_upholstered():
     assert covered.material_id == 5 and covered.confidence == pytest.approx(1.0)
     assert named_upholstered("Sofa_Leather.001") and named_upholstered("seat-velvet") and named_upholstered("arm cushion")
     assert not named_upholstered("SheenWoodLeatherSofa_wood") and not named_upholstered("GlamVelvetSofa_legs")
+
+
+def test_a_part_its_file_names_after_a_rigid_material_is_wood_metal_or_plastic():
+    """SheenChair's wooden back frame and legs are one part, `SheenChair_wood`, under a back label: read as the
+    photo's grey upholstery, it still comes back rigid, the photo choosing among wood, metal and plastic."""
+    from services.assign import named_rigid
+
+    reading = np.array([0.05, 0.05, 0.05, 0.05, 0.1, 0.7])  # fabric 0.7, the woods 0.2, cast iron 0.1
+    back = "chair/chair_back/back_frame/back_frame_vertical_bar"
+    regions = {back: [RegionPrediction(reading, 100)]}
+    plain, rigid = assign_parts(
+        "chair", [("SheenChair_back", back), ("SheenChair_wood", back)], regions, {}, material_category=CATEGORY
+    )
+    assert plain.material_id == 5
+    assert CATEGORY[rigid.material_id] == WOOD  # the rigid category the reading holds most of
+    assert named_rigid("legs_metal.001") and named_rigid("Frame-Steel") and not named_rigid("SheenWoodLeatherSofa")
