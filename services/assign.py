@@ -15,7 +15,6 @@ never fabric, casters never wood, a mattress is cloth) and its readings give tho
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,6 +26,7 @@ from tmt.data.assign import (
     is_padded,
     material_group,
 )
+from tmt.labels.names import words
 
 EXEMPLAR_PAIR = "exemplar_pair"
 PROJECTION_PAIR = "projection_pair"
@@ -63,9 +63,9 @@ RIGID_CATEGORIES = ("wood", "metal", "plastic")
 
 
 def _name_words(name: str) -> set[str]:
-    """A name's words, split at everything but letters and not inside a run of letters: ``SheenChair_wood`` is
-    ``sheenchair`` and ``wood``, so a model's name (``GlamVelvetSofa``) is one word and names no material."""
-    return set(re.split(r"[^a-z]+", name.lower()))
+    """A name's words, not split inside a run of letters: ``SheenChair_wood`` is ``sheenchair`` and ``wood``, so a
+    model's name (``GlamVelvetSofa``) is one word and names no material."""
+    return set(words(name, split_case=False))
 
 
 def named_upholstered(name: str) -> bool:

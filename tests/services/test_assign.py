@@ -26,6 +26,12 @@ def _legs_probs() -> np.ndarray:
     return np.array([0.15, 0.15, 0.16, 0.14, 0.3, 0.1])
 
 
+def _two_parts_one_reading(names: tuple[str, str], label: str, reading: np.ndarray):
+    """Two parts under one label that read the same, told apart only by their names."""
+    regions = {label: [RegionPrediction(reading, 100)]}
+    return assign_parts("chair", [(names[0], label), (names[1], label)], regions, {}, material_category=CATEGORY)
+
+
 def test_a_part_takes_its_most_probable_category_then_that_categorys_best_material():
     regions = {LEG: [RegionPrediction(_legs_probs(), 40)], SEAT: [RegionPrediction(np.eye(6)[5], 400)]}
     parts = [("leg_0", LEG), ("seat", SEAT)]
@@ -107,10 +113,7 @@ def test_a_cushion_is_fabric_or_leather_whatever_its_label():
     wood-leaning reading makes a bare frame part wood and the cushion its best fabric or leather."""
     reading = np.array([0.2, 0.2, 0.15, 0.05, 0.15, 0.25])  # woods 0.6, cast iron 0.15, fabric 0.25
     frame = "chair/chair_base/regular_leg_base/bar_stretcher"
-    regions = {frame: [RegionPrediction(reading, 100)]}
-    bare, cushion = assign_parts(
-        "chair", [("stretcher", frame), ("seat_base_cushion", frame)], regions, {}, material_category=CATEGORY
-    )
+    bare, cushion = _two_parts_one_reading(("stretcher", "seat_base_cushion"), frame, reading)
     assert CATEGORY[bare.material_id] == WOOD
     assert cushion.material_id == 5 and cushion.confidence == pytest.approx(1.0)
 
@@ -123,10 +126,7 @@ def test_a_part_its_file_names_after_a_covering_is_upholstered():
 
     reading = np.array([0.2, 0.2, 0.15, 0.05, 0.15, 0.25])  # woods 0.6, cast iron 0.15, fabric 0.25
     seat = "chair/chair_seat/seat_frame/seat_holistic_frame"
-    regions = {seat: [RegionPrediction(reading, 100)]}
-    plain, covered = assign_parts(
-        "chair", [("GlamVelvetSofa_body", seat), ("GlamVelvetSofa_fabric", seat)], regions, {}, material_category=CATEGORY
-    )
+    plain, covered = _two_parts_one_reading(("GlamVelvetSofa_body", "GlamVelvetSofa_fabric"), seat, reading)
     assert CATEGORY[plain.material_id] == WOOD
     assert covered.material_id == 5 and covered.confidence == pytest.approx(1.0)
     assert named_upholstered("Sofa_Leather.001") and named_upholstered("seat-velvet") and named_upholstered("arm cushion")
@@ -140,10 +140,7 @@ def test_a_part_its_file_names_after_a_rigid_material_is_wood_metal_or_plastic()
 
     reading = np.array([0.05, 0.05, 0.05, 0.05, 0.1, 0.7])  # fabric 0.7, the woods 0.2, cast iron 0.1
     back = "chair/chair_back/back_frame/back_frame_vertical_bar"
-    regions = {back: [RegionPrediction(reading, 100)]}
-    plain, rigid = assign_parts(
-        "chair", [("SheenChair_back", back), ("SheenChair_wood", back)], regions, {}, material_category=CATEGORY
-    )
+    plain, rigid = _two_parts_one_reading(("SheenChair_back", "SheenChair_wood"), back, reading)
     assert plain.material_id == 5
     assert CATEGORY[rigid.material_id] == WOOD  # the rigid category the reading holds most of
     assert named_rigid("legs_metal.001") and named_rigid("Frame-Steel") and not named_rigid("SheenWoodLeatherSofa")

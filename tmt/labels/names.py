@@ -82,9 +82,10 @@ _CAMEL = re.compile(r"(?<=[a-z])(?=[A-Z])|(?<=[A-Z])(?=[A-Z][a-z])")
 _NON_ALPHA = re.compile(r"[^a-z]+")
 
 
-def words(name: str) -> list[str]:
-    """The words of a name, lower case and singular: ``'Seat_Cushions.001'`` -> ``['seat', 'cushion']``."""
-    spaced = _CAMEL.sub(" ", name)
+def words(name: str, split_case: bool = True) -> list[str]:
+    """The words of a name, lower case and singular: ``'Seat_Cushions.001'`` -> ``['seat', 'cushion']``.
+    ``split_case=False`` keeps a run of letters whole (``'GlamVelvetSofa_legs'`` -> ``['glamvelvetsofa', 'leg']``)."""
+    spaced = _CAMEL.sub(" ", name) if split_case else name
     out = []
     for word in _NON_ALPHA.split(spaced.lower()):
         if not word:

@@ -82,14 +82,14 @@ def to_lab(rgb: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(flat, cv2.COLOR_RGB2LAB).reshape(rgb.shape)
 
 
-def colour_stats(rgb: np.ndarray, masks: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
+def colour_stats(rgb: np.ndarray, masks: np.ndarray) -> np.ndarray:
     """Lab mean and standard deviation under each mask: (H, H, 3) uint8, (R, S, S) bool -> (R, 6) float32.
 
     S divides H: each mask pixel stands for the k x k block of image pixels a nearest-neighbour upsampling gives
     it (k = H / S), so the masks are never upsampled (24 regions at 512 px were 24 passes over 262k pixels).
-    ``keep``: (H, H) bool, the image pixels counted (all when None). A mask with no pixel counted gets zeros.
+    An empty mask gets zeros.
     """
-    moments = _block_moments(to_lab(rgb), keep, masks.shape[1])
+    moments = _block_moments(to_lab(rgb), None, masks.shape[1])
     weights = masks.reshape(len(masks), -1).astype(np.float64)
     return _stats_from_sums(weights @ moments)
 
