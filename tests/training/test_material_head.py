@@ -448,10 +448,11 @@ def test_finetune_trains_the_top_stage_resumes_and_exports_it(run, tmp_path):
     stage, _ = finetune(out, tmp_path, FinetuneConfig(steps=4, images=2, checkpoint_every=2, log_every=1), D, log=logs.append)
     pretrained = TopStage().state_dict()
     assert any(not torch.equal(v, pretrained[k]) for k, v in stage.state_dict().items() if v.is_floating_point())
-    # A restarted run goes on from its last checkpoint rather than from the start.
+    # A restarted run goes on from its last checkpoint rather than from the start: its first record is the
+    # fifth step done, and it does two steps.
     logs.clear()
     finetune(out, tmp_path, FinetuneConfig(steps=6, images=2, checkpoint_every=2, log_every=1), D, log=logs.append)
-    assert next(r["step"] for r in logs if "step" in r) == 4
+    assert [r["step"] for r in logs if "step" in r] == [5, 6]
     tuned = evaluate_finetuned(out, tmp_path, log=lambda *_: None)
     assert tuned["with_colour_rule"]["regions"] == metrics["regions"]["test"]
     # Only the stride-32 columns of a descriptor change.

@@ -14,7 +14,6 @@ the tuned stage and head go to ``out_dir/model.pt``, with checkpoints a restarte
 from __future__ import annotations
 
 import json
-import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -24,6 +23,7 @@ from torch import nn
 
 from tmt.vision.regions import LITE0, POOLED_CHANNELS
 from training.common import load_checkpoint, save_checkpoint, start_run, write_json
+from training.loop import LoopPlan, LoopState, run_loop, update
 from training.material.backbone import TAPS, pretrained_efficientnet
 from training.material.head import FeatureSet, MaterialHead, cosine_lr, load_head
 from training.material.losses import LossWeights, class_loss, normalised_distances
@@ -130,23 +130,23 @@ def finetune(run_dir: str | Path, out_dir: str | Path, config: FinetuneConfig, D
     head, _ = load_head(run_dir / "setting3" / "model.pt")
     stage = TopStage()
     checkpoint = out_dir / "checkpoint.pt"
-    start = 0
+    state = LoopState()
     params = [{"params": stage.parameters(), "lr": config.stage_lr}, {"params": head.parameters(), "lr": config.head_lr}]
     optimizer = torch.optim.Adam(params, weight_decay=config.weight_decay)
     if checkpoint.exists():
-        state = load_checkpoint(checkpoint)
-        stage.load_state_dict(state["stage"])
-        head.load_state_dict(state["head"])
-        optimizer.load_state_dict(state["optimizer"])
-        start = state["step"]
-    rng = np.random.default_rng([config.seed, start])
+        saved = load_checkpoint(checkpoint)
+        stage.load_state_dict(saved["stage"])
+        head.load_state_dict(saved["head"])
+        optimizer.load_state_dict(saved["optimizer"])
+        state = LoopState(int(saved["step"]), float(saved.get("elapsed_s", 0.0)))
+    rng = np.random.default_rng([config.seed, state.step])
     rows_of = train.by_image()
     images = np.array(sorted(rows_of))
     labels_material = torch.from_numpy(train.regions.material)
     labels_category = torch.from_numpy(train.regions.category)
     Dn, weights = normalised_distances(D), LossWeights()
-    started = time.perf_counter()
-    for step in range(start, config.steps):
+
+    def take_step(step: int) -> dict[str, float]:
         stage.train()
         head.train()
         head.noise = 0.1
@@ -157,17 +157,20 @@ def finetune(run_dir: str | Path, out_dir: str | Path, config: FinetuneConfig, D
         cat, mat, _ = head(x)
         idx = torch.from_numpy(rows)
         loss, terms = class_loss(cat, mat, labels_category[idx], labels_material[idx], Dn, weights)
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        if log is not None and (step % config.log_every == 0 or step == config.steps - 1):
-            emit({"step": step, "loss": round(loss.item(), 4), **terms, "regions": len(rows), "s": round(time.perf_counter() - started)})
-        if (step + 1) % config.checkpoint_every == 0:
-            save_checkpoint(checkpoint, {"stage": stage.state_dict(), "head": head.state_dict(), "optimizer": optimizer.state_dict(), "step": step + 1})
+        update(optimizer, loss)
+        return {"loss": loss.item(), **terms, "regions": len(rows)}
+
+    def save() -> None:
+        save_checkpoint(checkpoint, {
+            "stage": stage.state_dict(), "head": head.state_dict(), "optimizer": optimizer.state_dict(),
+            "step": state.step, "elapsed_s": state.elapsed,
+        })
+
+    run_loop(state, LoopPlan(config.steps, config.log_every, config.checkpoint_every), take_step, emit=emit, save=save)
     stage.eval()
     head.eval()
     head.noise = 0.0
-    seconds = round(time.perf_counter() - started, 1)
+    seconds = round(state.elapsed, 1)
     base = load_checkpoint(run_dir / "setting3" / "model.pt")
     # The head in head.py's checkpoint format (head_export reads it), the stage beside it.
     save_checkpoint(out_dir / "model.pt", {

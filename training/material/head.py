@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -23,6 +22,7 @@ from torch import nn
 from tmt.data.assign import MATERIAL_GROUPS
 from tmt.vision.regions import LITE0, DescriptorLayout
 from training.common import save_checkpoint, start_run, write_json
+from training.loop import LoopPlan, LoopState, run_loop, update
 from training.material.losses import (
     LossWeights,
     class_loss,
@@ -260,13 +260,15 @@ def train_head(
         triplets = sample_material_triplets(
             D, material_categories, materials=np.array(sorted(by_material)), per_reference=config.triplets_per_reference, rng=rng
         )
-        optimizer = torch.optim.SGD(model.metric_parameters(), lr=config.metric_lr, momentum=0.9)
-    started = time.perf_counter()
-    for step in range(config.steps):
+    # The metric stage trains the embedding with SGD; the class stage (from step n_metric) everything with Adam.
+    optimiser = torch.optim.SGD(model.metric_parameters(), lr=config.metric_lr, momentum=0.9) if n_metric else None
+
+    def take_step(step: int) -> dict[str, float]:
+        nonlocal optimiser
         model.train()
         metric = step < n_metric
         if step == n_metric:
-            optimizer = torch.optim.Adam(model.parameters(), lr=config.class_lr, weight_decay=config.weight_decay)
+            optimiser = torch.optim.Adam(model.parameters(), lr=config.class_lr, weight_decay=config.weight_decay)
         if metric:
             chosen = triplets[rng.integers(0, len(triplets), size=config.metric_batch_size // 3)].reshape(-1)
             idx = torch.from_numpy(np.array([rng.choice(by_material[int(m)]) for m in chosen]))
@@ -274,7 +276,7 @@ def train_head(
         else:
             idx = torch.from_numpy(rng.integers(0, len(train_set), size=config.batch_size))
             lr = cosine_lr(step, n_metric, config.steps, config.class_lr)
-        for group in optimizer.param_groups:
+        for group in optimiser.param_groups:
             group["lr"] = lr
         batch = x_all[idx]
         if config.context_noise > 0 and has_context:
@@ -289,11 +291,13 @@ def train_head(
             loss, terms = class_loss(
                 cat_logits, mat_logits, category_all[idx], material_all[idx], Dn, weights, use_distance=config.setting != 1
             )
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        if log is not None and (step % config.log_every == 0 or step == config.steps - 1):
-            emit({"step": step, "stage": "metric" if metric else "class", "loss": loss.item(), **terms, "lr": lr})
+        update(optimiser, loss)
+        return {"loss": loss.item(), **terms, "metric_stage": float(metric), "lr": lr}
+
+    # A head trains in minutes from the descriptors, so a run is not checkpointed: an interrupted one starts again.
+    state = LoopState()
+    run_loop(state, LoopPlan(config.steps, config.log_every, config.steps), take_step, emit=emit, save=lambda: None)
+    train_s = round(state.elapsed, 1)
     model.eval()
     save_checkpoint(
         out_dir / "model.pt",
@@ -301,11 +305,11 @@ def train_head(
             "state_dict": model.state_dict(),
             "head_config": asdict(head_config),
             "train_config": {**asdict(config), "weights": config.weights.to_dict()},
-            "train_s": round(time.perf_counter() - started, 1),
+            "train_s": train_s,
             "train_samples": len(train_set),
         },
     )
-    write_json(out_dir / "config.json", {"setting": config.setting, "steps": config.steps, "train_s": round(time.perf_counter() - started, 1)})
+    write_json(out_dir / "config.json", {"setting": config.setting, "steps": config.steps, "train_s": train_s})
     return model
 
 

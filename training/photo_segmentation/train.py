@@ -20,12 +20,11 @@ from tmt.data.build import build_category
 from tmt.labels import vocabulary
 from training.common import (
     load_checkpoint,
-    resume_training,
     save_checkpoint,
-    save_training,
     start_run,
     write_json,
 )
+from training.loop import LoopPlan, run_scheduled
 from training.photo_segmentation.maps import MAP_NAMES, MapConfig, build_maps
 from training.photo_segmentation.model import DecoderConfig, PartDecoder
 from training.segmentation.dataset import segmentation_metrics
@@ -109,27 +108,20 @@ def train(
     optimiser = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, config.lr, total_steps=config.steps)
     last = out_dir / "checkpoints" / "last.pt"
-    step = resume_training(last, model, optimiser, schedule)
     # The loss is taken at the decoder's own stride-4 grid (labels sampled, not the logits upsampled): a step
     # costs a third as much, and the held-out metrics are still measured at the labels' full size.
     stride = train_set.labels.shape[-1] // train_set.maps[0].shape[-1]
     train_started = time.perf_counter()
-    while step < config.steps:
+
+    def batch_loss(step: int) -> torch.Tensor:
         rng = np.random.default_rng([config.seed, step])  # a step's batch depends only on seed and step
         inputs, target = train_set.batch(rng.integers(0, len(train_set), config.batch_size), stride)
-        model.train()
-        loss = F.cross_entropy(model(*inputs), target, ignore_index=-1)
-        optimiser.zero_grad()
-        loss.backward()
-        optimiser.step()
-        schedule.step()
-        step += 1
-        if step % config.log_every == 0 or step == config.steps:
-            emit({"step": step, "loss": round(loss.item(), 4), "elapsed_s": round(time.perf_counter() - train_started, 1)})
-        if step % config.checkpoint_every == 0 or step in (config.steps, stop_at):
-            save_training(last, model, optimiser, schedule, step)
-        if step == stop_at:
-            return None
+        return F.cross_entropy(model(*inputs), target, ignore_index=-1)
+
+    plan = LoopPlan(config.steps, config.log_every, config.checkpoint_every, stop_at=stop_at)
+    step = run_scheduled(model, optimiser, schedule, last, plan, batch_loss, emit=emit)
+    if step is None:
+        return None
     metrics = evaluate(model, test_set, n_labels)
     save_checkpoint(out_dir / "model.pt", {
         "model": model.state_dict(), "model_config": model_config.to_dict(), "category": category,

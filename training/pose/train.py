@@ -34,6 +34,7 @@ from training.common import (
     start_run,
     write_json,
 )
+from training.loop import LoopPlan, LoopState, run_loop, update
 from training.pose.dataset import PoseDataset, build_dirs
 from training.pose.model import DECODE_MODES, PoseNet, PoseNetConfig, count_parameters, decode, pose_metrics
 
@@ -279,15 +280,15 @@ def train(
 
     model = PoseNet(config.model).to(device)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-    step, elapsed = 0, 0.0
+    state = LoopState()
     if ckpt is not None:
         model.load_state_dict(ckpt["model"])
         optimizer.load_state_dict(ckpt["optimizer"])
-        step, elapsed = int(ckpt["step"]), float(ckpt["elapsed_s"])
+        state = LoopState(int(ckpt["step"]), float(ckpt["elapsed_s"]))
         emit(
             {
                 "event": "resume",
-                "step": step,
+                "step": state.step,
                 "steps": config.steps,
                 "was_steps": ckpt["train_config"]["steps"],
             }
@@ -315,8 +316,8 @@ def train(
             "model_config": config.model.to_dict(),
             "model": model.state_dict(),
             "optimizer": optimizer.state_dict(),
-            "step": step,
-            "elapsed_s": elapsed,
+            "step": state.step,
+            "elapsed_s": state.elapsed,
             "data": data,
             "seed": config.seed,
         }
@@ -338,44 +339,23 @@ def train(
                 ahead[s] = pool.submit(make_batch, s)
         return ahead.pop(at).result()
 
-    model.train()
-    window_start, window_steps, sums = time.perf_counter(), 0, {}
-    while step < config.steps:
-        t0 = time.perf_counter()
+    def take_step(step: int) -> dict[str, float]:
         lr = learning_rate(config, step)
         for group in optimizer.param_groups:
             group["lr"] = lr
         x, targets = next_batch(step)
         x, targets = x.to(device), {k: v.to(device) for k, v in targets.items()}
+        model.train()
         loss, terms = pose_loss(model(x), targets, config.model, config.weights, config.bin_sigma_deg)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
-        if not math.isfinite(terms["loss"]):
-            raise FloatingPointError(f"non-finite loss at step {step}: {terms}")
-        step += 1
-        elapsed += time.perf_counter() - t0
-        window_steps += 1
-        for k, v in terms.items():
-            sums[k] = sums.get(k, 0.0) + v
-        if step % config.log_every == 0 or step == config.steps:
-            now = time.perf_counter()
-            emit(
-                {
-                    "step": step,
-                    "lr": lr,
-                    **{k: v / window_steps for k, v in sums.items()},
-                    "steps_per_s": window_steps / max(now - window_start, 1e-9),
-                    "elapsed_s": elapsed,
-                }
-            )
-            window_start, window_steps, sums = now, 0, {}
-        if config.eval_every and step % config.eval_every == 0 and step < config.steps:
-            m = evaluate(model, test_ds, device)
-            emit({"event": "eval", "step": step, **{k: v for k, v in m.items() if not isinstance(v, dict)}})
-            window_start = time.perf_counter()  # keep evaluation out of steps/s
-        if step % config.checkpoint_every == 0 or step == config.steps:
-            save_checkpoint(ckpt_path, payload())
+        update(optimizer, loss)
+        return {**terms, "lr": lr}
+
+    def evaluate_now() -> dict:
+        return {k: v for k, v in evaluate(model, test_ds, device).items() if not isinstance(v, dict)}
+
+    plan = LoopPlan(config.steps, config.log_every, config.checkpoint_every, config.eval_every)
+    run_loop(state, plan, take_step, emit=emit, save=lambda: save_checkpoint(ckpt_path, payload()), evaluate=evaluate_now)
+    step, elapsed = state.step, state.elapsed
 
     if pool is not None:
         pool.shutdown(cancel_futures=True)

@@ -19,12 +19,11 @@ from tmt.labels import vocabulary
 from training.common import (
     from_preset,
     load_checkpoint,
-    resume_training,
     save_checkpoint,
-    save_training,
     start_run,
     write_json,
 )
+from training.loop import LoopPlan, run_scheduled
 from training.segmentation.dataset import SegmentationSet, segmentation_metrics
 from training.segmentation.model import SegNet, SegNetConfig
 
@@ -90,23 +89,15 @@ def train(
     optimiser = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, config.lr, total_steps=config.steps)
     last = out_dir / "checkpoints" / "last.pt"
-    step = resume_training(last, model, optimiser, schedule)
-    while step < config.steps:
+    def batch_loss(step: int) -> torch.Tensor:
         rng = np.random.default_rng([config.seed, step])  # a step's batch depends only on seed and step
         x, y = train_set.batch(rng.integers(0, len(train_set), config.batch_size), rng)
-        model.train()
-        loss = F.cross_entropy(model(torch.from_numpy(x)), torch.from_numpy(y))
-        optimiser.zero_grad()
-        loss.backward()
-        optimiser.step()
-        schedule.step()
-        step += 1
-        if step % config.log_every == 0 or step == config.steps:
-            emit({"step": step, "loss": float(loss), "elapsed_s": round(time.perf_counter() - started, 1)})
-        if step % config.checkpoint_every == 0 or step in (config.steps, stop_at):
-            save_training(last, model, optimiser, schedule, step)
-        if step == stop_at:
-            return None
+        return F.cross_entropy(model(torch.from_numpy(x)), torch.from_numpy(y))
+
+    plan = LoopPlan(config.steps, config.log_every, config.checkpoint_every, stop_at=stop_at)
+    step = run_scheduled(model, optimiser, schedule, last, plan, batch_loss, emit=emit)
+    if step is None:
+        return None
     metrics = evaluate(model, test_set, n_classes)
     payload = {
         "model": model.state_dict(),

@@ -21,7 +21,6 @@ object colour everywhere, P̂_s = O_s's majority object label everywhere) and ``
 from __future__ import annotations
 
 import json
-import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
@@ -36,6 +35,7 @@ from training.common import (
     start_run,
     write_json,
 )
+from training.loop import LoopPlan, LoopState, run_loop, update
 from training.translation.dataset import PairsDataset, to_uint8
 from training.translation.losses import FeatureNet, LossWeights, translation_losses
 from training.translation.model import TranslationNet, TranslationNetConfig
@@ -243,7 +243,7 @@ def train(
     optimizer = torch.optim.Adam(net.parameters(), lr=config.lr, betas=config.betas)
 
     ckpt_path = out_dir / "checkpoints" / "last.pt"
-    step, elapsed = 0, 0.0
+    state = LoopState()
     if ckpt_path.exists():
         ckpt = load_checkpoint(ckpt_path)
         # Everything but the step budget must match: a run may be resumed with more steps.
@@ -253,8 +253,8 @@ def train(
             )
         net.load_state_dict(ckpt["model"])
         optimizer.load_state_dict(ckpt["optimizer"])
-        step, elapsed = int(ckpt["step"]), float(ckpt["elapsed_s"])
-        emit({"event": "resume", "step": step})
+        state = LoopState(int(ckpt["step"]), float(ckpt["elapsed_s"]))
+        emit({"event": "resume", "step": state.step})
     else:
         emit(
             {
@@ -278,42 +278,29 @@ def train(
                 "model_config": config.model.to_dict(),
                 "model": net.state_dict(),
                 "optimizer": optimizer.state_dict(),
-                "step": step,
-                "elapsed_s": elapsed,
+                "step": state.step,
+                "elapsed_s": state.elapsed,
                 **(extra or {}),
             },
         )
 
-    net.train()
-    window: dict[str, list[float]] = {}
-    window_start, window_steps = time.perf_counter(), 0
-    while step < config.steps:
-        t0 = time.perf_counter()
+    def take_step(step: int) -> dict[str, float]:
         rng = np.random.default_rng([config.seed, 2, step])
         idx = rng.integers(0, len(train_ds), size=config.batch_size)
         batch = {k: v.to(device) for k, v in train_ds.batch(idx, config.model.n_classes, rng).items()}
         gen = torch.Generator().manual_seed(int(rng.integers(2**31)))
+        net.train()
         total, terms, _ = translation_losses(net, feats, batch, config.weights, gen, config.aux_batch)
-        optimizer.zero_grad(set_to_none=True)
-        total.backward()
-        optimizer.step()
-        step += 1
-        elapsed += time.perf_counter() - t0
-        window_steps += 1
-        for k, v in {"loss": float(total.detach()), **terms}.items():
-            window.setdefault(k, []).append(v)
-        if step % config.log_every == 0 or step == config.steps:
-            rate = window_steps / max(time.perf_counter() - window_start, 1e-9)
-            emit({"step": step, **{k: float(np.mean(v)) for k, v in window.items()}, "steps_per_s": rate})
-            window, window_start, window_steps = {}, time.perf_counter(), 0
-        if config.eval_every and step % config.eval_every == 0 and step < config.steps:
-            metrics = evaluate(net, test_ds)
-            if metrics:
-                emit(
-                    {"event": "eval", "step": step, **{k: v for k, v in metrics.items() if k != "baselines"}}
-                )
-        if step % config.checkpoint_every == 0 or step == config.steps:
-            checkpoint(ckpt_path)
+        update(optimizer, total)
+        return {"loss": float(total.detach()), **terms}
+
+    def evaluate_now() -> dict:
+        metrics = evaluate(net, test_ds) or {}
+        return {k: v for k, v in metrics.items() if k != "baselines"}
+
+    plan = LoopPlan(config.steps, config.log_every, config.checkpoint_every, config.eval_every)
+    run_loop(state, plan, take_step, emit=emit, save=lambda: checkpoint(ckpt_path), evaluate=evaluate_now)
+    step, elapsed = state.step, state.elapsed
 
     metrics = evaluate(net, test_ds)
     manifest = json.loads((data_dir / "manifest.json").read_text())
