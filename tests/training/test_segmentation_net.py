@@ -56,3 +56,20 @@ def test_smoke_run_resumes_and_exports_with_parity(data_dir, tmp_path):
     logits = onnx_session(tmp_path / "seg.onnx").run(None, {"image": np.concatenate([x, x, x])})[0]
     assert logits.shape == (3, sidecar["labels"]["count"], sidecar["input_size"], sidecar["input_size"])
     assert json.loads((tmp_path / "seg.json").read_text())["normalisation"]["mean"]
+
+
+def test_the_train_and_export_commands_run_a_smoke_run_and_print_their_summaries(data_dir, tmp_path, capsys):
+    """The shared command builder's options reach the config: --steps overrides the preset, --out is the run."""
+    from tmt.cli import main
+
+    out = tmp_path / "run"
+    assert main(["train", "segmentation", "--data", str(data_dir), "--out", str(out), "--preset", "smoke",
+                 "--steps", "3", "--threads", "1"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["steps"] == 3 and (out / "model.pt").exists()
+    assert main(["export", "segmentation", "--checkpoint", str(out / "model.pt"), "--out", str(tmp_path / "s.onnx")]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert set(printed) == {"onnx", "parity", "metrics"} and (tmp_path / "s.onnx").exists()
+    with pytest.raises(SystemExit) as exit_info:  # a bad option value is a usage error, exit status 2
+        main(["train", "segmentation", "--data", str(data_dir), "--out", str(out), "--steps", "0"])
+    assert exit_info.value.code == 2

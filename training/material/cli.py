@@ -11,6 +11,7 @@ import sys
 
 from tmt.cli_args import positive_int as _positive
 from tmt.vision.regions import BACKBONE_CHANNELS
+from training.cli_builder import print_summary
 from training.material.photo_aug import SMALL_PHOTOS
 
 
@@ -42,7 +43,7 @@ def _fit_material(args: argparse.Namespace) -> int:
         members=args.members,
         log=lambda line: print(line, file=sys.stderr, flush=True),
     )
-    print(json.dumps({k: summary[k] for k in ("regions", "regions_per_material", "floors", "settings")}, indent=2))
+    print_summary(summary, ("regions", "regions_per_material", "floors", "settings"))
     return 0
 
 
@@ -53,7 +54,7 @@ def _tune_material(args: argparse.Namespace) -> int:
     D, _ = library_arrays()
     log = lambda record: print(json.dumps(record), file=sys.stderr, flush=True)
     finetune(args.run, args.out, FinetuneConfig(steps=args.steps, seed=args.seed), D, log=log)
-    print(json.dumps(evaluate_finetuned(args.run, args.out, log=lambda *_: None), indent=2))
+    print_summary(evaluate_finetuned(args.run, args.out, log=lambda *_: None))
     return 0
 
 
@@ -67,7 +68,7 @@ def _tune_on_pairs(args: argparse.Namespace) -> int:
     config = PairTuneConfig(steps=args.steps, consistency=args.consistency)
     log = lambda line: print(line if isinstance(line, str) else json.dumps(line), file=sys.stderr, flush=True)
     metrics = finetune_on_pairs(Path(args.run), Path(args.out), pair_set=pair_set, config=config, data_dir=data, log=log)
-    print(json.dumps(metrics["validation"], indent=2))
+    print_summary(metrics["validation"])
     return 0
 
 
@@ -84,7 +85,7 @@ def _export_material_head(args: argparse.Namespace) -> int:
         tuned_metrics = checkpoint.parents[1] / "metrics.json"
         metrics = json.loads(tuned_metrics.read_text()) if tuned_metrics.exists() else {}
     sidecar = export_head(checkpoint, args.out, run_dir=run, metrics=metrics, copy_backbone=not args.checkpoint, floors=not args.checkpoint)
-    print(json.dumps({k: sidecar[k] for k in ("onnx", "backbone", "input", "outputs", "parity", "golden", "colour_rule")}, indent=2))
+    print_summary(sidecar, ("onnx", "backbone", "input", "outputs", "parity", "golden", "colour_rule"))
     return 0
 
 
