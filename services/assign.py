@@ -8,7 +8,8 @@ for the segmentation, the rest split by ``PHOTO_SHARE``). Where the region at th
 photo reading, the projection pair (Ô_c, O_s) votes beside it (``LONE_POSE_PROJECTION``). A part no photo
 reading has takes the prediction made on the projection pair. A part hidden in the projection as well inherits from
 a visible part with the same label, else the same material group (legs with legs, frame with frame),
-else the whole object's mean, so every part gets a material. Last, a part keeps only the material categories
+else the whole object's mean, so every part gets a material. Then each part's reading is blended with its material
+group's (``GROUP_SHARE``: the frame's legs, rails and posts are mostly one material). Last, a part keeps only the material categories
 its group can have in the world the networks learnt, where real furniture agrees (``WORLD_SUPPORT``: legs are
 never fabric, casters never wood, a mattress is cloth) and its readings give those any weight.
 """
@@ -44,6 +45,14 @@ SEGMENT_SHARE = 0.67
 # Measured on tmt eval and tmt eval --real (docs/ablations.md, session 20): neutral there (Cat-acc -0.09, real pool
 # -1 group, look-alike +-1), and GlamVelvetSofa's legs and feet come back metal from 10 of its 18 real photos' parts, not 6.
 LONE_POSE_PROJECTION = 1.0
+# The share of a part's material group (``tmt.data.assign.material_group``: a chair's frame, a bed's frame, the
+# upholstery) in its prediction: parts usually made of one material share it (all legs, rails and posts of a bed
+# frame), so a label that P̂_s puts on the wrong pixels (a bed's thin side bars on its mattress) is outvoted by the
+# group's other labels, each label counted once and weighted by the pixels its readings cover. Measured on the
+# held-out benchmark's 2,205 scored parts (ours, Cat-acc) and the real set (pool / look-alike groups right), session
+# 31: 0 -> 86.8 / 69.7 / 71.2; 0.3 -> 87.7 / 71.1 / 71.5; 0.5 -> 87.9 / 71.1 / 71.5; 0.7 -> 88.9 / 70.0 / 71.7;
+# 1 (one material per group) -> 86.5 / 68.6 / 71.5: a label's own reading still matters, so half.
+GROUP_SHARE = 0.5
 # Keep a part's probabilities to the categories its material group takes in the training world
 # (``tmt.data.assign.category_support``), in the parts of an object where that holds of real furniture too: a
 # chair's base (legs, casters, glides), a table, a bed's sleep area. The head sees the group but was trained with a
@@ -132,6 +141,25 @@ def _within_support(
     return kept * (probs.sum() / kept.sum())
 
 
+def _group_readings(
+    category: str, parts: list[tuple[str, str]], chosen: list, covered: list[float]
+) -> dict[str, np.ndarray]:
+    """Per material group read from two or more labels: the mean of its labels' readings, each label once (its first
+    part with a reading), weighted by the pixels behind it."""
+    seen: dict[str, tuple[str, np.ndarray, float]] = {}
+    for (_, label), entry, area in zip(parts, chosen, covered):
+        if entry is not None and label not in seen and area > 0:
+            seen[label] = (material_group(category, label), entry[0], area)
+    groups: dict[str, list[tuple[np.ndarray, float]]] = {}
+    for group, probs, area in seen.values():
+        groups.setdefault(group, []).append((probs, area))
+    return {
+        group: sum(a * p for p, a in members) / sum(a for _, a in members)
+        for group, members in groups.items()
+        if len(members) > 1
+    }
+
+
 def _best_material(probs: np.ndarray, material_category: np.ndarray | None) -> int:
     """The most probable material, within the most probable category when categories are given: legs whose
     probability is 0.65 wood, spread over many woods, and 0.28 one cast iron are wood."""
@@ -173,6 +201,7 @@ def assign_parts(
         photo_by_label.setdefault(parts[index][1], []).extend(regions)
     segment_regions = segment_regions or {}
     chosen: list[tuple[np.ndarray, str] | None] = []
+    covered: list[float] = []  # the pixels behind each part's reading
     for index, (_, label) in enumerate(parts):
         votes = []  # (weight, probabilities) from each source that has the label
         if exemplar_regions.get(label):
@@ -188,6 +217,10 @@ def assign_parts(
                 # puts the part, often on another one (a sofa's thin legs on its body): the projection pair
                 # votes beside it.
                 votes.append((votes[0][0] * LONE_POSE_PROJECTION, _weighted(projection_regions[index])))
+        covered.append(
+            sum(r.area for r in exemplar_regions.get(label, []) + segment_regions.get(label, []) + photo_by_label.get(label, []))
+            or sum(r.area for r in projection_regions.get(index, []))
+        )
         if votes:
             total = sum(w for w, _ in votes)
             probs = sum(w * p for w, p in votes) / total
@@ -217,12 +250,16 @@ def assign_parts(
     if not visible:
         raise ValueError("no part received a prediction: the projection and the exemplar share no pixels")
     fallback = (np.mean([e[0] for e in visible], axis=0), PROJECTION_PAIR)
+    by_group = _group_readings(category, parts, chosen, covered) if GROUP_SHARE > 0 else {}
 
     out = []
     for index, (name, label) in enumerate(parts):
         donor = inherited.get(index)
         entry = chosen[index] or (chosen[donor] if donor is not None else fallback)
         probs, source = entry
+        group = by_group.get(material_group(category, label))
+        if group is not None:
+            probs = (1.0 - GROUP_SHARE) * probs + GROUP_SHARE * group
         probs = _within_support(probs, category, name, label, material_category)
         best = _best_material(probs, material_category)
         ranked = [m for m in np.argsort(-probs, kind="stable")[: top_k + 1] if m != best][:top_k]

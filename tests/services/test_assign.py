@@ -144,3 +144,26 @@ def test_a_part_its_file_names_after_a_rigid_material_is_wood_metal_or_plastic()
     assert plain.material_id == 5
     assert CATEGORY[rigid.material_id] == WOOD  # the rigid category the reading holds most of
     assert named_rigid("legs_metal.001") and named_rigid("Frame-Steel") and not named_rigid("SheenWoodLeatherSofa")
+
+
+BACK_BAR = "chair/chair_back/back_frame/back_frame_vertical_bar"
+
+
+def test_a_label_read_on_few_pixels_is_outvoted_by_the_rest_of_its_material_group(monkeypatch):
+    """Four legs read cast iron over many pixels; the back's thin frame bars, on 30 pixels that P̂_s put partly on
+    the upholstery, lean wood. Legs and back frame are one material group (a chair's frame), which is one metal."""
+    from services import assign
+
+    legs, bars = _onto(4, 0.7), 0.55 * np.eye(6)[0] + 0.45 * _onto(4, 0.7)
+    regions = {LEG: [RegionPrediction(legs, 400)], BACK_BAR: [RegionPrediction(bars, 30)], SEAT: [RegionPrediction(np.eye(6)[5], 500)]}
+    parts = [(f"leg_{i}", LEG) for i in range(4)] + [("bar_0", BACK_BAR), ("bar_1", BACK_BAR), ("seat", SEAT)]
+    monkeypatch.setattr(assign, "GROUP_SHARE", 0.0)
+    alone = assign_parts("chair", parts, regions, {}, material_category=CATEGORY)
+    monkeypatch.setattr(assign, "GROUP_SHARE", 0.5)
+    pooled = assign_parts("chair", parts, regions, {}, material_category=CATEGORY)
+    assert [CATEGORY[a.material_id] for a in alone[4:6]] == [WOOD, WOOD]  # read alone, the bars are wood
+    assert [a.material_id for a in pooled[:6]] == [4] * 6  # with their group, metal like the legs
+    assert pooled[6].material_id == 5 and np.allclose(pooled[6].probs, alone[6].probs)  # the seat's group is its own
+    # Each label counts once, by its pixels: the legs' four parts do not weigh four times.
+    expected = 0.5 * alone[4].probs + 0.5 * (400 * legs + 30 * bars) / 430
+    assert np.allclose(pooled[4].probs, expected / expected.sum() * pooled[4].probs.sum())
