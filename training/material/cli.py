@@ -32,6 +32,7 @@ def _fit_material(args: argparse.Namespace) -> int:
             backbone_size=args.backbone_size,
             small_photos=tuple(args.small_photos),
             coloured_lights=args.coloured_lights,
+            misplaced=args.misplaced,
             detail=args.detail,
             backbone=args.backbone,
         ),
@@ -132,6 +133,10 @@ def add_train_parser(train_subparsers: argparse._SubParsersAction) -> None:
     )
     fit.add_argument(
         "--coloured-lights", type=float, default=0.0, help="share of training views lit by two coloured lights"
+    )
+    fit.add_argument(
+        "--misplaced", type=float, default=0.0,
+        help="share of whole-part regions also read shifted and widened into their surroundings (FeatureConfig.misplaced)",
     )
     fit.add_argument(
         "--detail",

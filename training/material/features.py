@@ -44,6 +44,10 @@ class FeatureConfig:
     degrade: float = 1.0  # photo_degrade strength (0: the clean render)
     separate_share: float = 0.4  # share of background views whose mask comes from separate_background
     pieces_per_label: int = 2
+    # Share of whole-part regions also read a second time misplaced, as P̂_s and the pose misplace a label on the
+    # photo (a bed's thin bars partly on its mattress, legs on the floor around them): the part's mask shifted and
+    # widened into what surrounds it on the object, the part keeping at least half of it (0: none, no draw).
+    misplaced: float = 0.0
     context: bool = True  # each region's part group in its descriptor (tmt.vision.regions.part_context)
     keep_maps: bool = False  # also keep each image's stride-16 map and its regions' stride-32 weights (finetune.py)
     # The framed cut-out's side and the backbone's input side. Texture is what tells one library material of a
@@ -108,6 +112,25 @@ def photo_like_view(
     return prepared, photo_detail(prepared.box.side * applied.get("downscale", 1.0), frame)
 
 
+def misplace(mask: np.ndarray, object_mask: np.ndarray, rng: np.random.Generator, keep: float = 0.5) -> np.ndarray | None:
+    """``mask`` shifted by up to a fifth of its box's side on each axis (at least 2 px) and widened by 0-2 px, within
+    ``object_mask``; None when the part would be under ``keep`` of the result or the result under ``MIN_PART_PX``."""
+    ys, xs = np.nonzero(mask)
+    reach_y, reach_x = (max(2, int(0.2 * (np.ptp(v) + 1))) for v in (ys, xs))
+    dy, dx = int(rng.integers(-reach_y, reach_y + 1)), int(rng.integers(-reach_x, reach_x + 1))
+    moved = np.zeros_like(mask)
+    h, w = mask.shape
+    moved[max(dy, 0) : h + min(dy, 0), max(dx, 0) : w + min(dx, 0)] = mask[max(-dy, 0) : h - max(dy, 0), max(-dx, 0) : w - max(dx, 0)]
+    grow = int(rng.integers(0, 3))
+    if grow:
+        moved = cv2.dilate(moved.astype(np.uint8), np.ones((2 * grow + 1,) * 2, np.uint8)) > 0
+    moved &= object_mask
+    area = int(moved.sum())
+    if area < MIN_PART_PX or (moved & mask).sum() < keep * area:
+        return None
+    return moved
+
+
 def view_regions(rgb, alpha, label, true_mask, label_material, rng, config: FeatureConfig):
     """One degraded copy of a view -> (framed RGB at ``config.frame``, its object mask, (R, 128, 128) masks,
     material ids, kinds, label ids, the view's detail)."""
@@ -127,6 +150,15 @@ def view_regions(rgb, alpha, label, true_mask, label_material, rng, config: Feat
             materials.append(label_material[label_id])
             kinds.append(0)
             region_labels.append(label_id)
+    if config.misplaced > 0:
+        for mask, material, label_id in list(zip(masks, materials, region_labels)):
+            if rng.random() < config.misplaced:
+                moved = misplace(mask, small_mask, rng)
+                if moved is not None:
+                    masks.append(moved)
+                    materials.append(material)
+                    kinds.append(1)
+                    region_labels.append(label_id)
     segments = superpixels(small, small_mask)
     for region in material_regions(segments, labels, per_label=config.pieces_per_label):
         if region.label_id in label_material and region.area < (labels == region.label_id).sum():
