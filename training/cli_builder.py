@@ -54,15 +54,21 @@ def train_parser(
 
 
 def export_parser(
-    subparsers: argparse._SubParsersAction, name: str, help: str, *, out_default: str | None = None, out_help: str | None = None
+    subparsers: argparse._SubParsersAction,
+    name: str,
+    help: str,
+    *,
+    out_default: str | None = None,
+    out_required: bool = True,
+    out_help: str | None = None,
 ) -> argparse.ArgumentParser:
-    """``tmt export NAME`` with ``--checkpoint`` (a ``tmt train NAME`` run's model.pt) and ``--out``."""
+    """``tmt export NAME`` with ``--checkpoint`` (a ``tmt train NAME`` run's model.pt) and ``--out``: required, or
+    ``out_default`` when given, or left None for the command to name (``out_required=False``)."""
     p = subparsers.add_parser(name, help=help)
     p.add_argument("--checkpoint", required=True, help=f"a model.pt written by `tmt train {name}`")
-    if out_default is None:
-        p.add_argument("--out", required=True, help=out_help or f"e.g. models/{name.replace('-', '_')}.onnx")
-    else:
-        p.add_argument("--out", default=out_default, help=out_help or f"default: {out_default}")
+    required = out_required and out_default is None
+    default_help = f"default: {out_default}" if out_default else f"e.g. models/{name.replace('-', '_')}.onnx"
+    p.add_argument("--out", required=required, default=out_default, help=out_help or default_help)
     return p
 
 

@@ -25,7 +25,7 @@ def _export_translation(args: argparse.Namespace) -> int:
     from training.translation.export import export
 
     out = args.out
-    if not out:
+    if out is None:
         category = (load_checkpoint(args.checkpoint).get("summary") or {}).get("category", "unknown")
         out = f"models/translation_{category}.onnx"
     sidecar = export(args.checkpoint, out, data_dir=args.data, latency=not args.no_latency)
@@ -51,7 +51,7 @@ def add_train_parser(train_subparsers: argparse._SubParsersAction) -> None:
 def add_export_parser(export_subparsers: argparse._SubParsersAction) -> None:
     ex = export_parser(
         export_subparsers, "translation", "the image translation network",
-        out_default="", out_help="default: models/translation_<category>.onnx",
+        out_required=False, out_help="default: models/translation_<category>.onnx",
     )
     ex.add_argument("--data", default=None, help="pairs for parity and golden files (default: the training data)")
     ex.add_argument("--no-latency", action="store_true", help="skip the torch vs onnxruntime timings")
