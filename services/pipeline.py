@@ -19,6 +19,7 @@ from export.textured import PartMaterials, textured_glb
 from services.assign import PartAssignment, RegionPrediction, assign_parts
 from services.colour_check import part_colour_errors, render_from_photo_view
 from services.colour_match import NATURAL, colour_tints
+from services.exposure import for_material_heads
 from services.models import OnnxModel, load_model
 from services.object_mask import OBJECT_MASK, Objectness, objectness
 from services.oversegment import material_regions, superpixels
@@ -398,6 +399,7 @@ class TransferPipeline:
         """Predictions on both pairs and on the photo regions of the parts P̂_s lacks, then the assignment rule."""
         head = self.model(self.exemplar_predictor)
         backbone = self.model(self._backbone_name(self.exemplar_predictor))
+        prepared = for_material_heads(prepared)  # a dark photo lifted for the heads (the regions keep its mask)
         maps = backbone_maps(self.model(MATERIAL_BACKBONE), prepared.rgb)  # once: the segmenter's, and the regions'
         # The photo regions read the shared maps unless their head reads its own backbone or frame (finer texture).
         shared = backbone is self.model(MATERIAL_BACKBONE) and self._reads_working_frame(head)

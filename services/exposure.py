@@ -1,0 +1,45 @@
+"""The photo's exposure lifted where it is too dark for the material network (a dim room, a light from behind).
+
+The networks learnt the world under exposures within about -0.7..+0.5 EV of a well-lit studio; a photo whose
+brightest tenth of the object is far darker than any of those shows them little texture to read. The material
+heads read the object brightened in linear light until that tenth reaches what the world's darkest views have;
+the pose and translation networks, the colour matching and the previews keep the photo as it is.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from services.photo import PreparedPhoto
+from tmt.materials.noise import linear_to_srgb, srgb_to_linear
+
+BRIGHT_FLOOR = 0.12  # linear luminance the object's 90th percentile is lifted to (the world's darkest views reach it)
+MAX_GAIN = 4.0  # two stops at most: beyond that noise and JPEG blocks are all that is lifted
+_LUMA = np.array([0.2126, 0.7152, 0.0722])
+
+
+def exposure_gain(rgb: np.ndarray, mask: np.ndarray) -> float:
+    """The gain (>= 1) that lifts the object's 90th-percentile linear luminance to ``BRIGHT_FLOOR``."""
+    if not mask.any():
+        return 1.0
+    lum = srgb_to_linear(rgb[mask].astype(np.float64) / 255.0) @ _LUMA
+    bright = float(np.percentile(lum, 90))
+    return float(np.clip(BRIGHT_FLOOR / max(bright, 1e-4), 1.0, MAX_GAIN))
+
+
+def _lifted(rgb: np.ndarray, mask: np.ndarray, gain: float) -> np.ndarray:
+    out = rgb.copy()
+    lin = srgb_to_linear(rgb[mask].astype(np.float64) / 255.0) * gain
+    out[mask] = np.round(np.clip(linear_to_srgb(np.clip(lin, 0.0, 1.0)), 0, 1) * 255).astype(np.uint8)
+    return out
+
+
+def for_material_heads(photo: PreparedPhoto) -> PreparedPhoto:
+    """``photo`` with its object lifted by ``exposure_gain`` (itself where no lift is needed)."""
+    gain = exposure_gain(photo.rgb, photo.mask)
+    if gain <= 1.0:
+        return photo
+    cutout = None if photo.cutout is None else _lifted(photo.cutout, photo.full_mask, gain)
+    return replace(photo, rgb=_lifted(photo.rgb, photo.mask, gain), cutout=cutout, _framed={})
