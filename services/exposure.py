@@ -2,8 +2,9 @@
 
 The networks learnt the world under exposures within about -0.7..+0.5 EV of a well-lit studio; a photo whose
 brightest tenth of the object is far darker than any of those shows them little texture to read. The material
-heads read the object brightened in linear light until that tenth reaches what the world's darkest views have;
-the pose and translation networks, the colour matching and the previews keep the photo as it is.
+heads read the object brightened in linear light until that tenth reaches what the world's dark views have, for
+its category; which material of that category, and the pose and translation networks, the colour matching and the
+previews, read the photo as it is (a dim light and a dark material look alike in a photo's brightness).
 """
 
 from __future__ import annotations
@@ -43,3 +44,14 @@ def for_material_heads(photo: PreparedPhoto) -> PreparedPhoto:
         return photo
     cutout = None if photo.cutout is None else _lifted(photo.cutout, photo.full_mask, gain)
     return replace(photo, rgb=_lifted(photo.rgb, photo.mask, gain), cutout=cutout, _framed={})
+
+
+def categories_from_lifted(lifted: np.ndarray, seen: np.ndarray, material_category: np.ndarray) -> np.ndarray:
+    """(R, M) material probabilities whose category totals are the lifted photo's readings and whose shares within
+    a category are those of the photo as it is. ``material_category``: (M,) category index of each material."""
+    n = int(material_category.max()) + 1
+    one_hot = np.eye(n, dtype=np.float64)[material_category]  # (M, C)
+    lifted_totals = lifted.astype(np.float64) @ one_hot  # (R, C)
+    seen_totals = seen.astype(np.float64) @ one_hot
+    within = seen / np.maximum(seen_totals @ one_hot.T, 1e-12)  # each material's share of its category, as seen
+    return (within * (lifted_totals @ one_hot.T)).astype(np.float32)

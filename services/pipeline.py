@@ -19,7 +19,7 @@ from export.textured import PartMaterials, textured_glb
 from services.assign import PartAssignment, RegionPrediction, assign_parts
 from services.colour_check import part_colour_errors, render_from_photo_view
 from services.colour_match import NATURAL, colour_tints
-from services.exposure import for_material_heads
+from services.exposure import categories_from_lifted, for_material_heads
 from services.models import OnnxModel, load_model
 from services.object_mask import OBJECT_MASK, Objectness, objectness
 from services.oversegment import material_regions, superpixels
@@ -398,11 +398,8 @@ class TransferPipeline:
     def _predict(self, shape: Shape, prepared, projection, translation, top_k: int):
         """Predictions on both pairs and on the photo regions of the parts P̂_s lacks, then the assignment rule."""
         head = self.model(self.exemplar_predictor)
-        backbone = self.model(self._backbone_name(self.exemplar_predictor))
-        prepared = for_material_heads(prepared)  # a dark photo lifted for the heads (the regions keep its mask)
+        seen, prepared = prepared, for_material_heads(prepared)  # a dark photo lifted for the heads
         maps = backbone_maps(self.model(MATERIAL_BACKBONE), prepared.rgb)  # once: the segmenter's, and the regions'
-        # The photo regions read the shared maps unless their head reads its own backbone or frame (finer texture).
-        shared = backbone is self.model(MATERIAL_BACKBONE) and self._reads_working_frame(head)
         size = translation.segmentation.shape[0]
         labels = [p.label for p in shape.parts]
         segmentation = segment_maps(self.model(segmentation_model_name(shape.category)), maps, resize_mask(prepared.mask, size))
@@ -410,23 +407,15 @@ class TransferPipeline:
         segmentation = with_silhouette_legs(segmentation, prepared.mask, shape.category, labels, legs_only=True)
         regions = pair_regions(shape, prepared, projection, translation, segmentation)
         photo_labels = [shape.parts[i].label for i in regions.photo_parts]
-        on_photo = predict_regions(  # one backbone run for the three kinds of photo region
-            head, prepared.rgb, prepared.mask,  # the mask at the photo's size
-            regions.exemplar_masks + regions.photo_masks + regions.segment_masks,
-            backbone=backbone, category=shape.category,
-            labels=regions.exemplar_labels + photo_labels + regions.segment_labels, maps=maps if shared else None,
-            photo=prepared,
-        )
-        if self.exemplar_companion:
-            companion = self.model(self.exemplar_companion)
-            on_photo = (1.0 - COMPANION_SHARE) * on_photo + COMPANION_SHARE * predict_regions(
-                companion, prepared.rgb, prepared.mask,
-                regions.exemplar_masks + regions.photo_masks + regions.segment_masks,
-                backbone=self.model(self._backbone_name(self.exemplar_companion)), category=shape.category,
-                labels=regions.exemplar_labels + photo_labels + regions.segment_labels,
-                maps=maps if self._reads_working_frame(companion) else None,
-                photo=prepared,
-            )
+        masks = regions.exemplar_masks + regions.photo_masks + regions.segment_masks
+        region_labels = regions.exemplar_labels + photo_labels + regions.segment_labels
+        on_photo = self._read_photo(prepared, maps, masks, shape.category, region_labels)
+        if prepared is not seen:
+            # The lifted photo says which category; the photo as it is which material of it (a black leather
+            # stays black: a dim light and a dark material look alike in the photo's brightness).
+            seen_maps = backbone_maps(self.model(MATERIAL_BACKBONE), seen.rgb)
+            on_seen = self._read_photo(seen, seen_maps, masks, shape.category, region_labels)
+            on_photo = categories_from_lifted(on_photo, on_seen, head_arrays(head)[0])
         n_exemplar, n_photo = len(regions.exemplar), len(regions.photo_parts)
         projection_probs = predict_regions(
             self.model(self.projection_predictor), translation.color, regions.projection_object, regions.projection_masks,
@@ -438,6 +427,25 @@ class TransferPipeline:
             material_category=head_arrays(head)[0],
         )
         return assignments, regions
+
+    def _read_photo(self, prepared, maps, masks, category: str, labels) -> np.ndarray:
+        """The exemplar predictor (and its companion) on the photo regions ``masks`` of ``prepared``: one backbone
+        run for the three kinds of photo region, the shared ``maps`` unless a head reads its own backbone or frame."""
+        head = self.model(self.exemplar_predictor)
+        backbone = self.model(self._backbone_name(self.exemplar_predictor))
+        shared = backbone is self.model(MATERIAL_BACKBONE) and self._reads_working_frame(head)
+        probs = predict_regions(
+            head, prepared.rgb, prepared.mask, masks, backbone=backbone, category=category, labels=labels,
+            maps=maps if shared else None, photo=prepared,
+        )
+        if self.exemplar_companion:
+            companion = self.model(self.exemplar_companion)
+            probs = (1.0 - COMPANION_SHARE) * probs + COMPANION_SHARE * predict_regions(
+                companion, prepared.rgb, prepared.mask, masks,
+                backbone=self.model(self._backbone_name(self.exemplar_companion)), category=category, labels=labels,
+                maps=maps if self._reads_working_frame(companion) else None, photo=prepared,
+            )
+        return probs
 
     def _report(self, shape: Shape, pose, camera, assignments, tints, colour_errors, timings) -> dict:
         specs = self.library.specs

@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from services.exposure import BRIGHT_FLOOR, MAX_GAIN, exposure_gain, for_material_heads
+from services.exposure import (
+    BRIGHT_FLOOR,
+    MAX_GAIN,
+    categories_from_lifted,
+    exposure_gain,
+    for_material_heads,
+)
 from services.photo import load_photo, prepare_photo
 from services.pipeline import FRAME
 from tmt.data.assign import assign_materials
@@ -83,3 +89,14 @@ def test_a_dim_photo_is_lifted_on_the_object_only(chair_photos):
 def test_an_empty_mask_gets_no_gain():
     rgb = np.zeros((8, 8, 3), np.uint8)
     assert exposure_gain(rgb, np.zeros((8, 8), bool)) == 1.0
+
+
+def test_the_lifted_reading_gives_the_category_and_the_photo_as_it_is_the_material():
+    material_category = np.array([0, 0, 1, 1, 1])
+    lifted = np.array([[0.1, 0.1, 0.2, 0.3, 0.3]], np.float32)  # category 1 at 0.8
+    seen = np.array([[0.6, 0.2, 0.1, 0.0, 0.1]], np.float32)  # category 0 at 0.8; in 1, materials 2 and 4 alike
+    out = categories_from_lifted(lifted, seen, material_category)
+    assert out.sum() == pytest.approx(1.0)
+    assert out[0, :2].sum() == pytest.approx(0.2) and out[0, 2:].sum() == pytest.approx(0.8)
+    assert out[0, 0] == pytest.approx(0.15) and out[0, 1] == pytest.approx(0.05)  # 3 : 1, as seen
+    assert out[0, 2] == pytest.approx(0.4) and out[0, 3] == pytest.approx(0.0) and out[0, 4] == pytest.approx(0.4)
