@@ -13,19 +13,19 @@ from dataclasses import replace
 
 import numpy as np
 
+from services.colour_match import LUMINANCE
 from services.photo import PreparedPhoto
 from tmt.materials.noise import linear_to_srgb, srgb_to_linear
 
-BRIGHT_FLOOR = 0.12  # linear luminance the object's 90th percentile is lifted to (the world's darkest views reach it)
+BRIGHT_FLOOR = 0.12  # linear luminance the object's 90th percentile is lifted to (about the real photos' 5th percentile)
 MAX_GAIN = 4.0  # two stops at most: beyond that noise and JPEG blocks are all that is lifted
-_LUMA = np.array([0.2126, 0.7152, 0.0722])
 
 
 def exposure_gain(rgb: np.ndarray, mask: np.ndarray) -> float:
     """The gain (>= 1) that lifts the object's 90th-percentile linear luminance to ``BRIGHT_FLOOR``."""
     if not mask.any():
         return 1.0
-    lum = srgb_to_linear(rgb[mask].astype(np.float64) / 255.0) @ _LUMA
+    lum = srgb_to_linear(rgb[mask].astype(np.float64) / 255.0) @ LUMINANCE
     bright = float(np.percentile(lum, 90))
     return float(np.clip(BRIGHT_FLOOR / max(bright, 1e-4), 1.0, MAX_GAIN))
 
