@@ -62,11 +62,13 @@ def region_descriptors(
     maps: dict[str, np.ndarray] | None = None,
     size: int = BACKBONE_SIZE,
     detail: float | None = None,
+    spread: bool = False,
 ) -> np.ndarray:
     """``maps``: the backbone's maps of ``rgb`` when already computed (``backbone_maps``); ``size``: the side the
-    backbone reads ``rgb`` at (the head's ``input_size``); ``detail``: for heads that take it (``head_detail``)."""
+    backbone reads ``rgb`` at (the head's ``input_size``); ``detail``: for heads that take it (``head_detail``);
+    ``spread``: for heads that read the maps' spreads too (their sidecar's ``spread``)."""
     run = (lambda x: list(maps.values())) if maps is not None else (lambda x: list(backbone.run(image=x).values()))
-    return describe_regions(run, rgb, np.stack(region_masks), context, object_mask, size, detail)
+    return describe_regions(run, rgb, np.stack(region_masks), context, object_mask, size, detail, spread)
 
 
 def head_arrays(model: OnnxModel) -> tuple[np.ndarray, np.ndarray]:
@@ -95,6 +97,11 @@ def head_detail(model: OnnxModel, source_side: float) -> float | None:
     if "detail" not in model.sidecar:
         return None
     return photo_detail(source_side, head_frame(model) or BACKBONE_SIZE)
+
+
+def head_spread(model: OnnxModel) -> bool:
+    """Whether a head reads each pooled map's spread beside its mean (its sidecar's ``spread``)."""
+    return "spread" in model.sidecar
 
 
 def predict_regions(
@@ -132,7 +139,8 @@ def predict_regions(
     # Without the photo, the image given is all there is to know of its resolution.
     detail = head_detail(model, photo.box.side if photo is not None else rgb.shape[0])
     descriptors = region_descriptors(
-        backbone or backbone_for(model), rgb, region_masks, context, object_mask, maps, input_size(model), detail
+        backbone or backbone_for(model), rgb, region_masks, context, object_mask, maps, input_size(model), detail,
+        head_spread(model),
     )
     out = model.run(region=descriptors)
     material_category, material_lab = head_arrays(model)

@@ -27,7 +27,14 @@ from services.material_rule import softmax
 from services.models import load_model
 from services.object_mask import objectness
 from services.photo import load_photo, prepare_photo, separate_object
-from services.predict import backbone_maps, head_context, head_frame, input_size, region_descriptors
+from services.predict import (
+    backbone_maps,
+    head_context,
+    head_frame,
+    head_spread,
+    input_size,
+    region_descriptors,
+)
 from tmt.vision.regions import COLOUR_STATS, CONTEXT, POOLED_CHANNELS
 
 SEAT = "chair/chair_seat/seat_surface/seat_single_surface"
@@ -58,7 +65,7 @@ class Probe:
         size = input_size(self.head)
         maps = backbone_maps(self.backbone, rgb, size)
         context = head_context(self.head, "chair", [label], 1)
-        return region_descriptors(self.backbone, rgb, [mask], context, mask, maps, size)
+        return region_descriptors(self.backbone, rgb, [mask], context, mask, maps, size, spread=head_spread(self.head))
 
     def probabilities(self, x: np.ndarray) -> np.ndarray:
         return softmax(self.head.run(region=x.astype(np.float32))["category_logits"])[0]

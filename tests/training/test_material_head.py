@@ -44,6 +44,23 @@ def test_pooling_is_the_mask_weighted_mean_and_keeps_thin_parts():
     np.testing.assert_allclose(pooled[2], [3.0, 5.0], atol=1e-6)
 
 
+def test_spread_pooling_tells_an_even_region_from_a_patterned_one_of_the_same_mean():
+    from tmt.vision.regions import DescriptorLayout
+
+    fmap = np.full((2, 4, 4), 2.0, np.float32)  # channel 0 even
+    fmap[1, ::2], fmap[1, 1::2] = 0.0, 4.0  # channel 1 striped: the same mean, spread 2
+    masks = np.zeros((2, 16, 16), bool)
+    masks[0] = True  # everything
+    masks[1, :4] = True  # one stripe only: no spread
+    pooled = pool_under_masks([fmap], masks, spread=True)
+    np.testing.assert_allclose(pooled[0], [2.0, 2.0, 0.0, 2.0], atol=1e-5)  # means, then spreads
+    np.testing.assert_allclose(pooled[1], [2.0, 0.0, 0.0, 0.0], atol=1e-5)
+    np.testing.assert_allclose(pool_under_masks([fmap], masks), pooled[:, :2])  # the means alone without it
+    layout = DescriptorLayout.of("lite0", spread=True)
+    assert layout.pooled == 2 * DescriptorLayout.of("lite0").pooled  # the context follows both blocks
+    assert layout.context.start == layout.pooled
+
+
 def test_colour_stats_are_the_regions_lab():
     rgb = np.zeros((8, 8, 3), np.uint8)
     rgb[:, :4] = (200, 30, 30)
@@ -375,6 +392,33 @@ def test_a_head_told_the_photos_detail_reads_it_from_the_photos_own_pixels(libra
         read = predict_regions(model, prepared.rgb, prepared.mask, region, photo=prepared)
         direct = predict_regions(model, framed_rgb, framed_mask, region)  # the 512 px image alone: detail 0
         assert np.allclose(read, direct, atol=1e-6) == sharp
+
+
+def test_a_head_on_the_maps_spreads_says_so_and_the_service_reads_them(library, tmp_path):
+    """Descriptors with each map's spread beside its mean: twice the pooled columns, the part context after
+    both (its swap still applies), the sidecar's ``spread``, and the service builds the same descriptors."""
+    from services.predict import backbone_for, region_descriptors
+
+    data = tmp_path / "data"
+    build_dataset(BuildConfig("chair", shapes=5, views=2, seed=4, size=128, test_every=5), data, library=library)
+    metrics = fit_material([data], tmp_path / "run", settings=(3,), steps=20, workers=1, log=lambda *_: None,
+                           feature_config=FeatureConfig(copies=1, spread=True), context_noise=0.5)
+    assert metrics["settings"]["3"]["with_colour_rule"]["regions"] > 0
+    train = FeatureSet.load(tmp_path / "run" / "features_train.npz")
+    assert train.layout.pooled == 2 * 496 and train.x.shape[1] == 2 * 496 + len(MATERIAL_GROUPS) + 6
+    assert np.array_equal(train.x[:, train.layout.context].sum(1), np.ones(len(train)))  # the context where it is
+    assert (train.x[:, 496:992] >= 0).all() and train.x[:, 496:992].max() > 0  # spreads: never negative, not all 0
+    sidecar = export_head(tmp_path / "run" / "setting3" / "model.pt", tmp_path / "models" / "material.onnx",
+                          run_dir=tmp_path / "run")
+    assert "spread" in sidecar and sidecar["input"]["shape"][1] == train.x.shape[1]
+    model = load_model("material", tmp_path / "models", threads=1)
+    rgb = np.random.default_rng(1).integers(0, 255, (256, 256, 3), dtype=np.uint8)
+    masks = [np.zeros((128, 128), bool), np.ones((128, 128), bool)]
+    masks[0][10:60, 20:90] = True
+    x = region_descriptors(backbone_for(model), rgb, masks, spread=True)
+    assert x.shape == (2, 2 * 496 + 6)
+    probs = predict_regions(model, rgb, None, masks, category="chair", labels=[None, None])
+    assert probs.shape == (2, len(library.specs)) and np.allclose(probs.sum(1), 1.0, atol=1e-4)
 
 
 def test_texture_dropout_hides_the_shallow_maps_in_training_only():

@@ -74,7 +74,7 @@ def lab_distance(rgb_a: np.ndarray, rgb_b: np.ndarray, mask: np.ndarray) -> floa
 
 def embeddings(model: OnnxModel, images: list[np.ndarray], masks: list[np.ndarray]) -> np.ndarray:
     """(N, 128) material-network embeddings of whole objects (the object's mask is the region)."""
-    from services.predict import backbone_for, head_context, head_detail, region_descriptors
+    from services.predict import backbone_for, head_context, head_detail, head_spread, region_descriptors
 
     backbone = backbone_for(model)
     whole = head_context(model, None, None, 1)  # the whole object: no one part's group
@@ -82,7 +82,7 @@ def embeddings(model: OnnxModel, images: list[np.ndarray], masks: list[np.ndarra
     for rgb, mask in zip(images, masks):
         crop, crop_mask = framed(rgb, mask, model.sidecar)
         detail = head_detail(model, max(rgb.shape[:2]))  # a render: its own side bounds the object's pixels
-        descriptors.append(region_descriptors(backbone, crop, [crop_mask], whole, detail=detail))
+        descriptors.append(region_descriptors(backbone, crop, [crop_mask], whole, detail=detail, spread=head_spread(model)))
     return model.run(region=np.concatenate(descriptors))["embedding"].astype(np.float64)
 
 

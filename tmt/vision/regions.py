@@ -38,14 +38,15 @@ class DescriptorLayout:
     deep): the pooled maps first, then the part context when there is one, the detail when asked, the colour last."""
 
     channels: tuple[int, ...] = BACKBONE_CHANNELS["lite0"]
+    spread: bool = False  # each map's spread under the mask follows the four means (``pool_under_masks``)
 
     @classmethod
-    def of(cls, backbone: str) -> DescriptorLayout:
-        return cls(BACKBONE_CHANNELS[backbone])
+    def of(cls, backbone: str, spread: bool = False) -> DescriptorLayout:
+        return cls(BACKBONE_CHANNELS[backbone], spread)
 
     @property
     def pooled(self) -> int:
-        return sum(self.channels)
+        return sum(self.channels) * (2 if self.spread else 1)
 
     @property
     def texture(self) -> slice:
@@ -119,18 +120,25 @@ def _stats_from_sums(sums: np.ndarray) -> np.ndarray:
     return out
 
 
-def pool_under_masks(feature_maps: Sequence[np.ndarray], masks: np.ndarray) -> np.ndarray:
-    """Mask-weighted mean of each (C, h, w) map for each (S, S) mask: -> (R, sum C) float32.
+def pool_under_masks(feature_maps: Sequence[np.ndarray], masks: np.ndarray, spread: bool = False) -> np.ndarray:
+    """Mask-weighted mean of each (C, h, w) map for each (S, S) mask: -> (R, sum C) float32; with ``spread``
+    each channel's weighted standard deviation under the mask follows the means: -> (R, 2 sum C).
 
     A mask is area-averaged down to each map's grid, so a part a few pixels wide still weighs on the
-    cells it touches instead of vanishing.
+    cells it touches instead of vanishing. The mean says how much of each filter's pattern a region has, the
+    spread how evenly: a smooth leather and a creased one, a plain weave and a crushed velvet, can share means.
     """
-    pooled = []
+    means, spreads = [], []
     for fmap in feature_maps:
         c, h, w = fmap.shape
+        flat = fmap.reshape(c, -1).astype(np.float32)
+        weights = mask_weights(masks, h, w).T
         # (C, hw) @ (hw, R) reads both operands along their rows; the transposed product took up to 40x longer.
-        pooled.append((fmap.reshape(c, -1) @ mask_weights(masks, h, w).T).T)
-    return np.concatenate(pooled, axis=1).astype(np.float32)
+        mean = (flat @ weights).T
+        means.append(mean)
+        if spread:
+            spreads.append(np.sqrt(np.maximum(((flat * flat) @ weights).T - mean * mean, 0.0)))
+    return np.concatenate(means + spreads, axis=1).astype(np.float32)
 
 
 def mask_weights(masks: np.ndarray, h: int, w: int) -> np.ndarray:
@@ -193,8 +201,10 @@ def describe_regions(
     object_mask: np.ndarray | None = None,
     size: int = BACKBONE_SIZE,
     detail: float | None = None,
+    spread: bool = False,
 ) -> np.ndarray:
-    """Descriptors of the regions of one image: pooled backbone features, the part context when given
+    """Descriptors of the regions of one image: pooled backbone features (their spreads too with ``spread``,
+    ``pool_under_masks``), the part context when given
     (``part_context``), the image's detail when given (``photo_detail``), then the 6 colour statistics (always
     last; ``region_colours``).
 
@@ -202,13 +212,13 @@ def describe_regions(
     rgb : (H, H, 3) uint8, the object cut out over white (any size: the backbone sees it at ``size`` px).
     masks : R masks (S, S) bool, S need not be H; the colour statistics are taken at H.
     object_mask : the object's mask (any square size), which the colour statistics keep to.
-    Returns (R, sum C_k [+ groups] [+ 1] + 6) float32.
+    Returns (R, sum C_k [x 2] [+ groups] [+ 1] + 6) float32.
     """
     masks = np.asarray(masks, bool)
     if len(masks) == 0:
         return np.zeros((0, 0), np.float32)
     maps = [m[0] for m in run_backbone(backbone_input(rgb, size))]
-    parts = [pool_under_masks(maps, masks), *([] if context is None else [context])]
+    parts = [pool_under_masks(maps, masks, spread), *([] if context is None else [context])]
     if detail is not None:
         parts.append(np.full((len(masks), 1), detail, np.float32))
     parts.append(region_colours(rgb, masks, object_mask))

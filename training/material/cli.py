@@ -35,6 +35,7 @@ def _fit_material(args: argparse.Namespace) -> int:
             misplaced=args.misplaced,
             detail=args.detail,
             backbone=args.backbone,
+            spread=args.spread,
         ),
         workers=args.workers,
         seed=args.seed,
@@ -148,6 +149,11 @@ def add_train_parser(train_subparsers: argparse._SubParsersAction) -> None:
         choices=sorted(BACKBONE_CHANNELS),
         default="lite0",
         help="the ImageNet EfficientNet-Lite the descriptors are read with (lite0: the backbone every model shares)",
+    )
+    fit.add_argument(
+        "--spread",
+        action="store_true",
+        help="each pooled map's spread under the region beside its mean (tmt.vision.regions.pool_under_masks)",
     )
     fit.set_defaults(func=_fit_material)
     tune = train_subparsers.add_parser(

@@ -67,6 +67,8 @@ class FeatureConfig:
     # The ImageNet backbone the descriptors are read with (training.material.backbone.VARIANTS): a head on another
     # than the shared lite0 reads the photo through its own file in models/.
     backbone: str = "lite0"
+    # Each pooled map's spread under the region beside its mean (tmt.vision.regions.pool_under_masks).
+    spread: bool = False
     seed: int = 0
 
 
@@ -216,7 +218,7 @@ def shape_features(job: tuple[str, str, int, dict]) -> dict:
                 rows.append(
                     describe_regions(
                         run, framed, np.stack(masks), context, object_mask, config.backbone_size,
-                        detail if config.detail else None,
+                        detail if config.detail else None, config.spread,
                     )
                 )
                 materials += mats

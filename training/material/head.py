@@ -171,7 +171,7 @@ class FeatureSet:
     @property
     def layout(self) -> DescriptorLayout:
         """Where the blocks sit in these descriptors: the backbone they were computed with decides."""
-        return DescriptorLayout.of(self.backbone)
+        return DescriptorLayout.of(self.backbone, self.meta.get("config", {}).get("spread", False))
 
 
 # The groups a shape's label can put on a photographed part made another way: a sofa's padded back read as a

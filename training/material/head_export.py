@@ -55,6 +55,13 @@ def _detail(features: FeatureSet) -> dict:
     return {"detail": {"function": "tmt.vision.regions.photo_detail", "range": list(DETAIL_RANGE)}}
 
 
+def _spread(features: FeatureSet) -> dict:
+    """The sidecar's ``spread`` entry when the descriptors carry the pooled maps' spreads (features.FeatureConfig)."""
+    if not features.meta.get("config", {}).get("spread"):
+        return {}
+    return {"spread": {"function": "tmt.vision.regions.pool_under_masks"}}
+
+
 def _features_seconds(run_dir: Path) -> float | None:
     """Wall time of the descriptor pass (train and test splits), which dominates a run."""
     total = 0.0
@@ -152,6 +159,7 @@ def export_head(
         },
         **_context(test),
         **_detail(test),
+        **_spread(test),
         "categories": list(CATEGORIES),
         "materials": {
             "ids": [s.id for s in library.specs],

@@ -35,6 +35,7 @@ from services.predict import (
     head_context,
     head_detail,
     head_frame,
+    head_spread,
     input_size,
     region_descriptors,
 )
@@ -159,7 +160,7 @@ def pair_regions_of(
         rgb, object_mask = prepared.framed(head_frame(head) or FRAME)  # the head's own frame
         photo_x = region_descriptors(
             backbone, rgb, masks, context, object_mask, backbone_maps(backbone, rgb, size), size,
-            head_detail(head, prepared.box.side),
+            head_detail(head, prepared.box.side), head_spread(head),
         )
     target = record["target"]["parts"]
     projection_labels = regions.projection_labels
@@ -168,7 +169,7 @@ def pair_regions_of(
         context = head_context(head, category, projection_labels, len(projection_labels))
         projection_x = region_descriptors(
             backbone, inference.translation.color, regions.projection_masks, context, regions.projection_object, size=size,
-            detail=head_detail(head, inference.translation.color.shape[0]),
+            detail=head_detail(head, inference.translation.color.shape[0]), spread=head_spread(head),
         )
     links = [
         (k, r)
