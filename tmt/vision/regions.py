@@ -131,7 +131,7 @@ def pool_under_masks(feature_maps: Sequence[np.ndarray], masks: np.ndarray, spre
     means, spreads = [], []
     for fmap in feature_maps:
         c, h, w = fmap.shape
-        flat = fmap.reshape(c, -1).astype(np.float32)
+        flat = fmap.reshape(c, -1).astype(np.float32, copy=False)
         weights = mask_weights(masks, h, w).T
         # (C, hw) @ (hw, R) reads both operands along their rows; the transposed product took up to 40x longer.
         mean = (flat @ weights).T

@@ -170,7 +170,8 @@ class FeatureSet:
 
     @property
     def layout(self) -> DescriptorLayout:
-        """Where the blocks sit in these descriptors: the backbone they were computed with decides."""
+        """Where the blocks sit in these descriptors: the backbone they were computed with and whether the maps'
+        spreads were pooled too decide."""
         return DescriptorLayout.of(self.backbone, self.meta.get("config", {}).get("spread", False))
 
 

@@ -151,7 +151,8 @@ def export_head(
         },
         "descriptor": {
             "function": "tmt.vision.regions.describe_regions",
-            "layout": "the backbone's four feature maps (strides 4, 8, 16, 32) averaged under the region's mask, "
+            "layout": "the backbone's four feature maps (strides 4, 8, 16, 32) averaged under the region's mask "
+            "(then each channel's standard deviation there, when the sidecar has `spread`), "
             "the part group's one-hot (when the sidecar has `context`), the photo's detail (when it has `detail`), "
             f"then {', '.join(COLOUR_STATS)} of the region in CIE Lab at the mask's resolution",
             "image": f"the object cut out over white and framed at {frame} px (services.photo.prepare_photo), "
