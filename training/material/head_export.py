@@ -41,25 +41,17 @@ def write_floor_table(run_dir: Path, out: Path) -> dict:
     return {"colour_table": path.name, "colour_rows": len(pick), "most_common_material": most_common}
 
 
-def _context(features: FeatureSet) -> dict:
-    """The sidecar's ``context`` entry when the descriptors carry the part groups (features.FeatureConfig)."""
-    if not features.meta.get("config", {}).get("context"):
-        return {}
-    return {"context": {"function": "tmt.vision.regions.part_context", "groups": list(MATERIAL_GROUPS)}}
-
-
-def _detail(features: FeatureSet) -> dict:
-    """The sidecar's ``detail`` entry when the descriptors carry the view's upscaling (features.FeatureConfig)."""
-    if not features.meta.get("config", {}).get("detail"):
-        return {}
-    return {"detail": {"function": "tmt.vision.regions.photo_detail", "range": list(DETAIL_RANGE)}}
-
-
-def _spread(features: FeatureSet) -> dict:
-    """The sidecar's ``spread`` entry when the descriptors carry the pooled maps' spreads (features.FeatureConfig)."""
-    if not features.meta.get("config", {}).get("spread"):
-        return {}
-    return {"spread": {"function": "tmt.vision.regions.pool_under_masks"}}
+def _descriptor_entries(features: FeatureSet) -> dict:
+    """The sidecar's entries for what the descriptors carry beyond the pooled means and colour
+    (features.FeatureConfig): the part groups (``context``), the view's upscaling (``detail``), the maps' spreads
+    (``spread``); the service reads each only where the sidecar has it."""
+    config = features.meta.get("config", {})
+    entries = {
+        "context": {"function": "tmt.vision.regions.part_context", "groups": list(MATERIAL_GROUPS)},
+        "detail": {"function": "tmt.vision.regions.photo_detail", "range": list(DETAIL_RANGE)},
+        "spread": {"function": "tmt.vision.regions.pool_under_masks"},
+    }
+    return {key: entry for key, entry in entries.items() if config.get(key)}
 
 
 def _features_seconds(run_dir: Path) -> float | None:
@@ -158,9 +150,7 @@ def export_head(
             "image": f"the object cut out over white and framed at {frame} px (services.photo.prepare_photo), "
             f"resized to {size} px",
         },
-        **_context(test),
-        **_detail(test),
-        **_spread(test),
+        **_descriptor_entries(test),
         "categories": list(CATEGORIES),
         "materials": {
             "ids": [s.id for s in library.specs],
